@@ -1,0 +1,1 @@
+"""ftop_ros: thin rclpy nodes around ftop_core."""

@@ -1,0 +1,34 @@
+"""Shared pytest set-up. ROS part: every test process gets its own ROS domain on loopback."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from ros_helpers import ensure_ament_prefix_path, isolate_ros_environment
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Before any rclpy.init in this process: a domain id of its own, discovery on loopback.
+    # Child processes inherit both settings through os.environ.
+    isolate_ros_environment()
+    ensure_ament_prefix_path()
+
+
+@pytest.fixture
+def ros_context() -> Iterator[Any]:
+    """An initialised rclpy Context of its own, shut down after the test.
+
+    Pass it on as `context=` to rclpy.create_node / executors. rclpy is imported here, so that
+    collecting tests that need no ROS does not load it.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
