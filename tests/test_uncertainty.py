@@ -1,0 +1,172 @@
+"""The closed-form steady-state peak against brute-force Kalman filters (Sec. 4.1)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ftop_core.uncertainty import (
+    NonIntegerLoopError,
+    loop_samples,
+    periodic_pattern_peak,
+    stationary_posterior,
+    steady_state_peak,
+)
+
+
+def brute_force_peak(w, v, fs, k, d, gap_samples=None, max_samples=400_000):
+    """Iterate the scalar Kalman filter sample by sample until the loop start converges.
+
+    ``gap_samples`` overrides the number of one-sample predictions after the last observation
+    (the exact loop has K - d + 1 of them).
+    """
+    q = w / fs
+    gap = k - d + 1 if gap_samples is None else gap_samples
+    prior = 100.0 * w  # the paper's initial covariance
+    samples = 0
+    while samples < max_samples:
+        start = prior
+        for index in range(d):
+            prior = prior * v / (prior + v)
+            if index < d - 1:
+                prior += q
+        prior += gap * q
+        samples += d + gap
+        if abs(prior - start) <= 1e-15 * prior:
+            return prior
+    raise AssertionError("brute force did not converge")
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    w=st.floats(0.01, 5.0),
+    v=st.floats(0.1, 200.0),
+    fs=st.floats(0.2, 5.0),
+    k=st.integers(1, 300),
+    data=st.data(),
+)
+def test_closed_form_equals_brute_force(w, v, fs, k, data):
+    d = data.draw(st.integers(1, k))
+    expected = brute_force_peak(w, v, fs, k, d)
+    assert steady_state_peak(w, v, fs, k, d) == pytest.approx(expected, rel=1e-9)
+
+
+def test_vectorised_over_pois_matches_scalar_calls():
+    rng = np.random.default_rng(3)
+    w = rng.uniform(0.01, 1.0, 50)
+    v = rng.uniform(1.0, 50.0, 50)
+    d = rng.integers(1, 20, 50)
+    peaks = steady_state_peak(w, v, 1.0, 120, d)
+    assert peaks.shape == (50,)
+    for i in range(50):
+        assert peaks[i] == pytest.approx(brute_force_peak(w[i], v[i], 1.0, 120, d[i]), rel=1e-9)
+
+
+def test_matches_full_covariance_filter_with_observation_matrices():
+    """Eq. 8-12 with the N x N covariance and binary H_k: the diagonal peaks agree."""
+    w = np.array([0.7, 0.2, 0.05])
+    v = 40.0
+    fs = 2.0
+    k = 30
+    starts = [0, 7, 19]  # observation windows of each POI inside the loop
+    d = [2, 5, 1]
+    sigma = np.diag(100 * w)
+    peak = np.zeros(3)
+    for _loop in range(4000):
+        for sample in range(k):
+            observed = [i for i in range(3) if starts[i] <= sample < starts[i] + d[i]]
+            for i in observed:  # prior just before the first observation is the peak
+                if sample == starts[i]:
+                    peak[i] = sigma[i, i]
+            if observed:
+                h = np.zeros((len(observed), 3))
+                h[np.arange(len(observed)), observed] = 1.0
+                gain = sigma @ h.T @ np.linalg.inv(h @ sigma @ h.T + v * np.eye(len(observed)))
+                sigma = sigma - gain @ h @ sigma
+            sigma = sigma + np.diag(w) / fs
+    np.testing.assert_allclose(steady_state_peak(w, v, fs, k, d), peak, rtol=1e-9)
+
+
+def test_paper_eq17_is_the_exact_peak_of_a_loop_one_sample_shorter():
+    """Eq. 16-17 predict (K - d) samples after the last observation instead of K - d + 1."""
+    w, v, fs, k, d = 0.5, 40.0, 1.0, 100, 3
+    paper = brute_force_peak(w, v, fs, k, d, gap_samples=k - d)
+    assert paper == pytest.approx(steady_state_peak(w, v, fs, k - 1, d), rel=1e-12)
+    assert steady_state_peak(w, v, fs, k, d) > paper
+
+
+@settings(max_examples=100, deadline=None)
+@given(w=st.floats(0.01, 2.0), v=st.floats(0.5, 100.0), k=st.integers(2, 200), data=st.data())
+def test_monotone_in_observations_and_loop(w, v, k, data):
+    d = data.draw(st.integers(1, k - 1))
+    assert steady_state_peak(w, v, 1.0, k, d + 1) < steady_state_peak(w, v, 1.0, k, d)
+    assert steady_state_peak(w, v, 1.0, k + 1, d) > steady_state_peak(w, v, 1.0, k, d)
+    # never below an always-observed POI's posterior plus one sample of growth
+    assert steady_state_peak(w, v, 1.0, k, d) > stationary_posterior(w, v, 1.0) + w
+
+
+def test_large_observation_counts_do_not_overflow():
+    peak = steady_state_peak(0.3, 40.0, 1.0, 5000, 4000)
+    assert np.isfinite(peak)
+    assert peak == pytest.approx(brute_force_peak(0.3, 40.0, 1.0, 5000, 4000), rel=1e-9)
+
+
+def test_arbitrary_pattern_peak_matches_contiguous_closed_form_and_brute_force():
+    pattern = np.zeros((2, 40), dtype=bool)
+    pattern[0, 10:14] = True  # contiguous, rotated: same as d = 4
+    pattern[1, [3, 4, 20]] = True  # two visits per loop
+    w = np.array([0.4, 0.9])
+    peaks = periodic_pattern_peak(pattern, w, 40.0, 1.0)
+    assert peaks[0] == pytest.approx(steady_state_peak(0.4, 40.0, 1.0, 40, 4), rel=1e-12)
+    expected = brute_force_pattern(pattern[1], 0.9, 40.0)
+    assert peaks[1] == pytest.approx(expected, rel=1e-9)
+    assert np.isinf(periodic_pattern_peak(np.zeros((1, 5), bool), 0.5, 40.0, 1.0)[0])
+
+
+def brute_force_pattern(observed, w, v, loops=5000):
+    prior = 100 * w
+    peak = 0.0
+    for _ in range(loops):
+        peak = 0.0
+        for flag in observed:
+            if flag:
+                peak = max(peak, prior)
+                prior = prior * v / (prior + v)
+            prior += w
+    return peak
+
+
+def test_loop_samples_refuses_or_rounds_explicitly():
+    assert loop_samples(100.0, 1.0) == 100
+    assert loop_samples(12.5, 2.0) == 25
+    assert loop_samples(100.0 + 1e-12, 1.0) == 100  # float noise is not a new sample
+    with pytest.raises(NonIntegerLoopError, match="not a multiple"):
+        loop_samples(100.5, 1.0)
+    assert loop_samples(100.5, 1.0, rounding="up") == 101
+    assert loop_samples(100.2, 1.0, rounding="up") == 101
+    with pytest.raises(ValueError):
+        loop_samples(0.0, 1.0)
+    with pytest.raises(ValueError):
+        loop_samples(10.0, float("nan"))
+    with pytest.raises(ValueError):
+        loop_samples(10.0, 1.0, rounding="nearest")
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(process_noise=0.0),
+        dict(process_noise=-1.0),
+        dict(measurement_noise=float("nan")),
+        dict(observations=0),
+        dict(observations=101),
+        dict(observations=1.5),
+        dict(loop_samples=0),
+    ],
+)
+def test_bad_arguments_are_rejected(kwargs):
+    args = dict(process_noise=0.5, measurement_noise=40.0, sampling_rate=1.0, loop_samples=100,
+                observations=1)
+    args.update(kwargs)
+    with pytest.raises(ValueError):
+        steady_state_peak(**args)
