@@ -1,0 +1,220 @@
+"""The ``ftop`` command line: ``ftop scenario``, ``ftop validate``, ``ftop bound`` (and more later).
+
+Every subcommand exits 0 on success; bad input gives one line ``ftop <command>: error: ...`` on
+stderr and exit status 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
+from .scenario import PAPER_VEHICLE, paper_scenario
+from .uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
+
+__all__ = ["main"]
+
+EXIT_BAD_INPUT = 2
+
+
+class CommandError(Exception):
+    """A user error reported on stderr without a traceback."""
+
+
+def _float_list(text: str) -> list[float]:
+    try:
+        values = [float(item) for item in text.split(",") if item.strip() != ""]
+    except ValueError as error:
+        message = f"expected comma-separated numbers, got {text!r}"
+        raise argparse.ArgumentTypeError(message) from error
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one number")
+    return values
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(item) for item in text.split(",") if item.strip() != ""]
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated whole numbers, got {text!r}"
+        ) from error
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one whole number")
+    return values
+
+
+def _summary(problem: Problem, source: str) -> str:
+    xy = problem.centres_xy
+    extent = xy.max(axis=0) - xy.min(axis=0)
+    w = problem.process_noise
+    v = problem.measurement_noise
+    r = problem.radii
+    vehicle = problem.vehicle
+    jerk = f", j_max {vehicle.j_max:g} m/s^3" if vehicle.j_max is not None else ""
+    return (
+        f"{source}: ok: {len(problem.pois)} POIs over {extent[0]:.1f} x {extent[1]:.1f} m, "
+        f"radius {r.min():g}-{r.max():g} m, w {w.min():.3g}-{w.max():.3g} /s, "
+        f"v {v.min():g}-{v.max():g}, f_s {problem.sampling_rate:g} Hz, "
+        f"v_max {vehicle.v_max:g} m/s, a_max {vehicle.a_max:g} m/s^2{jerk}, "
+        f"altitude {vehicle.altitude:g} m"
+    )
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    problem = load_problem(args.problem)
+    print(_summary(problem, args.problem))
+    return 0
+
+
+def _cmd_scenario(args: argparse.Namespace) -> int:
+    vehicle = Vehicle(
+        v_max=args.v_max, a_max=args.a_max, altitude=args.altitude, j_max=args.j_max
+    )
+    for name in ("v_max", "a_max"):
+        value = getattr(vehicle, name)
+        if not (np.isfinite(value) and value > 0):
+            raise CommandError(f"--{name.replace('_', '-')}: must be > 0, got {value}")
+    if vehicle.j_max is not None and not (np.isfinite(vehicle.j_max) and vehicle.j_max > 0):
+        raise CommandError(f"--j-max: must be > 0, got {vehicle.j_max}")
+    problem = paper_scenario(
+        pois=args.pois, seed=args.seed, size=args.size, radius=args.radius, vehicle=vehicle
+    )
+    header = (
+        f"ftop scenario --pois {args.pois} --seed {args.seed} --size {args.size:g} "
+        f"--radius {args.radius:g} (ftop {__version__})"
+    )
+    text = dump_problem_yaml(problem, header=header)
+    if args.output in (None, "-"):
+        sys.stdout.write(text)
+    else:
+        output = Path(args.output)
+        temporary = output.with_name(f".{output.name}.tmp")
+        temporary.write_text(text, encoding="utf-8")
+        temporary.replace(output)
+        print(f"wrote {output}: {len(problem.pois)} POIs", file=sys.stderr)
+    return 0
+
+
+def _cmd_bound(args: argparse.Namespace) -> int:
+    count = max(len(args.w), len(args.v), len(args.observations))
+    lists = {"--w": args.w, "--v": args.v, "--observations": args.observations}
+    for flag, values in lists.items():
+        if len(values) not in (1, count):
+            raise CommandError(
+                f"{flag}: has {len(values)} values, expected 1 or {count} (one per POI)"
+            )
+    w = np.broadcast_to(np.array(args.w, dtype=float), (count,))
+    v = np.broadcast_to(np.array(args.v, dtype=float), (count,))
+    d = np.broadcast_to(np.array(args.observations, dtype=np.int64), (count,))
+    for flag, values in (("--w", w), ("--v", v)):
+        if not np.all(np.isfinite(values)) or np.any(values <= 0):
+            raise CommandError(f"{flag}: every value must be finite and > 0, got {list(values)}")
+    if np.any(d < 1):
+        raise CommandError(f"--observations: every value must be >= 1, got {list(d)}")
+    try:
+        k = loop_samples(args.loop_time, args.fs, rounding=args.round)
+    except NonIntegerLoopError as error:
+        raise CommandError(f"--loop-time: {error} (use --round up)") from error
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    if np.any(d > k):
+        raise CommandError(
+            f"--observations: {int(d.max())} observations do not fit in a loop of {k} samples"
+        )
+    peaks = steady_state_peak(w, v, args.fs, k, d)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "peak_variance": [float(p) for p in peaks],
+                    "max": float(peaks.max()),
+                    "loop_samples": k,
+                    "loop_time": k / args.fs,
+                }
+            )
+        )
+    else:
+        print(f"loop: {k} samples ({k / args.fs:g} s at f_s = {args.fs:g} Hz)")
+        print(f"{'poi':>4} {'w':>10} {'v':>10} {'d':>5} {'peak_variance':>16}")
+        for index in range(count):
+            print(f"{index:>4} {w[index]:>10.4g} {v[index]:>10.4g} {d[index]:>5d} "
+                  f"{peaks[index]:>16.10g}")
+        print(f"max: {peaks.max():.10g}")
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports errors in the same one-line style, exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``ftop`` (subcommands register their handler as ``func``)."""
+    parser = _Parser(prog="ftop", description="f-TOP persistent-monitoring planner.")
+    parser.add_argument("--version", action="version", version=f"ftop {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    validate = commands.add_parser("validate", help="check a problem YAML file")
+    validate.add_argument("problem", help="problem YAML file")
+    validate.set_defaults(func=_cmd_validate)
+
+    scenario = commands.add_parser(
+        "scenario", help="draw a random problem in the paper's setup (Sec. 6.1)"
+    )
+    scenario.add_argument("--pois", type=int, required=True, help="number of POIs (>= 2)")
+    scenario.add_argument("--seed", type=int, required=True, help="random seed")
+    scenario.add_argument("--size", type=float, default=450.0, help="square side, m")
+    scenario.add_argument("--radius", type=float, default=10.0, help="observation radius, m")
+    scenario.add_argument("--v-max", type=float, default=PAPER_VEHICLE.v_max, help="m/s")
+    scenario.add_argument("--a-max", type=float, default=PAPER_VEHICLE.a_max, help="m/s^2")
+    scenario.add_argument("--j-max", type=float, default=None, help="m/s^3 (optional)")
+    scenario.add_argument(
+        "--altitude", type=float, default=PAPER_VEHICLE.altitude, help="flight altitude, m"
+    )
+    scenario.add_argument("-o", "--output", help="output YAML file (default: stdout)")
+    scenario.set_defaults(func=_cmd_scenario)
+
+    bound = commands.add_parser(
+        "bound", help="exact steady-state peak variance for given observations (Eq. 15-18)"
+    )
+    bound.add_argument("--w", type=_float_list, required=True,
+                       help="process noise w_i per second, comma-separated")
+    bound.add_argument("--v", type=_float_list, required=True,
+                       help="measurement noise variance v_i (one value or one per POI)")
+    bound.add_argument("--fs", type=float, required=True, help="sampling rate, Hz")
+    bound.add_argument("--loop-time", type=float, required=True, help="loop period T, s")
+    bound.add_argument("--observations", type=_int_list, required=True,
+                       help="consecutive observations d_i per loop (one value or one per POI)")
+    bound.add_argument(
+        "--round", choices=("exact", "up"), default="exact",
+        help="T f_s must be whole ('exact', default) or is rounded up to the next sample",
+    )
+    bound.add_argument("--json", action="store_true", help="print JSON")
+    bound.set_defaults(func=_cmd_bound)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ftop`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return handler(args)
+    except (ProblemError, CommandError, OSError) as error:
+        print(f"ftop {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
