@@ -1,0 +1,586 @@
+"""The per-region trajectory SOCP (paper Eq. 29-30, reformulated) and the shortest-dwell search.
+
+Inside observation region ``i`` (a disc of centre ``centre`` and radius ``r`` in the x-y plane,
+metres, ENU) the trajectory is a uniform cubic B-spline with ``M`` knot intervals of
+``dt = T / M`` seconds and control points ``c_0..c_{M+2}`` (:mod:`ftop_core.bspline`).  The
+vehicle enters at ``p_in`` with velocity ``v_in`` and leaves at ``p_out`` with ``v_out``, both
+with zero acceleration (the links between regions are straight lines flown at constant velocity,
+Eq. 20-22, 28c).  Those boundary conditions fix ``c_0, c_1, c_2`` and ``c_M, c_{M+1}, c_{M+2}``::
+
+    c_1 = p_in,   c_0 = p_in - v_in dt,   c_2 = p_in + v_in dt
+    c_{M+1} = p_out,  c_M = p_out - v_out dt,  c_{M+2} = p_out + v_out dt
+
+and the free variables are ``c_3..c_{M-1}``.  Constraints, all second-order cones and all valid
+for every ``t`` (not only at samples) by the convex-hull property (Sec. 5.1):
+
+* every velocity control point ``|c_{j+1} - c_j| / dt <= v_max`` (Eq. 29c, 32);
+* every acceleration control point ``<= a_max`` (Eq. 29c, 33);
+* every jerk control point ``<= j_max`` when a jerk limit is given;
+* every Bernstein (Bezier) point of every segment inside the disc.  This replaces Eq. 29b
+  (B-spline control points in the region): the Bezier hull of a segment is tighter, and two of
+  the B-spline control points lie outside the disc at entry and exit by construction.  It keeps
+  the *whole* curve in the disc, so the time inside the region is the whole duration ``T``.
+
+Objective: minimum jerk energy ``T / a_max^2 * int |jerk|^2 dt = T dt / a_max^2 sum_j |j_j|^2``
+(Eq. 29a, 41-43, made dimensionless).
+
+Conditioning: positions are translated to the disc centre and divided by ``r``; velocity,
+acceleration and jerk control points are separate variables normalised by their limits and tied
+to the positions by sparse equality links (Eq. 27) with O(1) coefficients, so every cone reads
+``|y| <= 1`` and no row contains high-order finite differences (a direct formulation in the
+positions alone fails with InsufficientProgress at M = 100-200).  Tested up to M = 200.
+Quantities fixed by the boundary conditions (e.g. the entry velocity control points, which sit
+exactly on ``|v| = v_max``) are checked directly and not handed to the solver, so the cone
+constraints keep a strict interior.
+
+The sparsity pattern depends only on ``(M, has_jerk)``; it is built once and cached together
+with a reusable solver, and only numbers change between solves.  Rules:
+
+* ``M`` is chosen from ``T`` by a target knot spacing (:func:`knot_count`).
+* Refining ``M`` by an integer factor (knot insertion) never removes feasibility: the refined
+  control points, velocity/acceleration control points and Bezier points are convex combinations
+  of the coarse ones, jerk control points are repeated, and the boundary-condition pattern above
+  is reproduced exactly with the finer ``dt``.  Between non-nested ``M`` (e.g. 13 and 14) this
+  does not hold, so feasibility in ``T`` can jitter by a fraction of a knot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+
+from ftop_core.bspline import BEZIER_MATRIX, bezier_points, derivative_control_points
+from ftop_core.socp import SocpSolver, SocpStatus
+
+__all__ = [
+    "DwellResult",
+    "InfeasibleRegion",
+    "Limits",
+    "Region",
+    "RegionSolution",
+    "boundary_control_points",
+    "duration_lower_bound",
+    "knot_count",
+    "shortest_feasible_dwell",
+    "solve_region",
+]
+
+_BOUNDARY_TOL = 1e-9  # relative tolerance on quantities fixed by the boundary conditions
+
+
+class InfeasibleRegion(Exception):
+    """No feasible in-region trajectory was found for POI ``poi_id``; ``reason`` says why."""
+
+    def __init__(self, poi_id: object, reason: str) -> None:
+        super().__init__(f"region of POI {poi_id!r} is infeasible: {reason}")
+        self.poi_id = poi_id
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Horizontal dynamic limits: speed [m/s], acceleration [m/s^2], optional jerk [m/s^3]."""
+
+    v_max: float
+    a_max: float
+    j_max: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "a_max"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive")
+        if self.j_max is not None and not self.j_max > 0:
+            raise ValueError("j_max must be positive or None")
+
+
+def _vec2(x: object, name: str) -> np.ndarray:
+    arr = np.asarray(x, dtype=float).reshape(-1)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite 2-vector, got {x!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Region:
+    """A disc observation region with its entry and exit states (x-y, metres, m/s)."""
+
+    poi_id: object
+    centre: np.ndarray
+    radius: float
+    p_in: np.ndarray
+    v_in: np.ndarray
+    p_out: np.ndarray
+    v_out: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("centre", "p_in", "v_in", "p_out", "v_out"):
+            object.__setattr__(self, name, _vec2(getattr(self, name), name))
+        if not self.radius > 0:
+            raise ValueError("radius must be positive")
+
+
+@dataclass(frozen=True)
+class RegionSolution:
+    """Outcome of one region SOCP.
+
+    ``control_points`` (``(M+3, 2)``, metres) is None unless ``status`` is SOLVED; ``dt`` is the
+    knot spacing [s], ``duration`` = ``M dt`` [s], ``objective`` the normalised jerk energy
+    ``T / a_max^2 int |jerk|^2 dt`` (dimensionless), ``solve_time_s`` the solver wall time [s].
+    """
+
+    status: SocpStatus
+    control_points: np.ndarray | None
+    dt: float
+    duration: float
+    n_intervals: int
+    solve_time_s: float
+    iterations: int
+    objective: float = float("nan")
+    reason: str = ""
+
+    @property
+    def feasible(self) -> bool:
+        """True if the status is SOLVED."""
+        return self.status is SocpStatus.SOLVED
+
+
+@dataclass(frozen=True)
+class DwellResult:
+    """Result of :func:`shortest_feasible_dwell`: the solution, SOCP solves and solver time [s]."""
+
+    solution: RegionSolution
+    n_solves: int
+    solver_time_s: float
+    lower_bound: float = float("nan")
+    trace: tuple[tuple[float, str], ...] = field(default=(), repr=False)
+
+
+def knot_count(duration: float, knot_spacing: float = 0.1, m_min: int = 8, m_max: int = 200) -> int:
+    """Number of knot intervals ``M = clamp(ceil(T / knot_spacing), m_min, m_max)``."""
+    if not duration > 0:
+        raise ValueError("duration must be positive")
+    return int(min(max(math.ceil(duration / knot_spacing - 1e-9), m_min), m_max))
+
+
+def boundary_control_points(region: Region, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """First and last three control points (``(3, 2)`` each, metres) fixed by the boundary.
+
+    They encode the entry/exit position, velocity and zero acceleration for knot spacing
+    ``dt`` [s] (Eq. 28c).
+    """
+    first = np.stack([region.p_in - region.v_in * dt, region.p_in, region.p_in + region.v_in * dt])
+    last = np.stack(
+        [region.p_out - region.v_out * dt, region.p_out, region.p_out + region.v_out * dt]
+    )
+    return first, last
+
+
+def duration_lower_bound(region: Region, limits: Limits, t_min: float = 0.0) -> float:
+    """Physical lower bound on the in-region duration [s].
+
+    ``max(t_min, |p_out - p_in| / v_max, |v_out - v_in| / a_max)``.
+    """
+    return max(
+        float(t_min),
+        float(np.linalg.norm(region.p_out - region.p_in)) / limits.v_max,
+        float(np.linalg.norm(region.v_out - region.v_in)) / limits.a_max,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Problem template (sparsity pattern), cached per (M, has_jerk)
+# ----------------------------------------------------------------------------------------------
+
+_KIND_POS, _KIND_VEL, _KIND_ACC, _KIND_JERK = 0, 1, 2, 3
+_TAG_CONST, _TAG_ALPHA, _TAG_BETA, _TAG_GAMMA = 0, 1, 2, 3
+
+
+@dataclass
+class _Template:
+    """Sparsity pattern of the lifted region SOCP for one ``(M, has_jerk)``.
+
+    Variables (2-D points, x/y interleaved): free scaled positions ``P_3..P_{M-1}``, normalised
+    velocity cps ``V_0..V_{M+1}``, acceleration cps ``A_0..A_M`` and jerk cps ``J_0..J_{M-1}``.
+    """
+
+    m: int
+    has_jerk: bool
+    n_var: int
+    a_base: np.ndarray  # CSC data of A with the tagged entries at unit magnitude
+    a_tag: np.ndarray  # which of alpha/beta/gamma multiplies each CSC entry
+    b_head: np.ndarray  # constant part of b (1 on cone heads)
+    b_fixed: sp.csr_matrix  # d b / d(12 fixed scaled values)
+    fixed_check: sp.csr_matrix  # Bezier points and velocity cps that depend on fixed values only
+    fixed_check_kind: np.ndarray
+    jerk_cols: np.ndarray  # variable indices of J (for the objective)
+    p_cols: np.ndarray  # variable indices of the free positions
+    solver: SocpSolver
+
+
+def _stencil(rows: int, n_cp: int, coeffs: np.ndarray) -> sp.csr_matrix:
+    """Row ``k`` has ``coeffs`` at columns ``k..k+len(coeffs)-1``."""
+    w = len(coeffs)
+    r = np.repeat(np.arange(rows), w)
+    c = (np.arange(rows)[:, None] + np.arange(w)[None, :]).ravel()
+    return sp.csr_matrix((np.tile(coeffs, rows), (r, c)), shape=(rows, n_cp))
+
+
+def _bezier_stencil(m: int) -> sp.csr_matrix:
+    """Unique Bezier points of the M segments: b0, b1, b2 of each segment plus the final b3."""
+    rows, cols, vals = [], [], []
+    k = 0
+    for j in range(m):
+        for i in range(3):
+            for w in range(4):
+                if BEZIER_MATRIX[i, w] != 0.0:
+                    rows.append(k)
+                    cols.append(j + w)
+                    vals.append(BEZIER_MATRIX[i, w])
+            k += 1
+    for w in range(4):
+        if BEZIER_MATRIX[3, w] != 0.0:
+            rows.append(k)
+            cols.append(m - 1 + w)
+            vals.append(BEZIER_MATRIX[3, w])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * m + 1, m + 3))
+
+
+class _Builder:
+    """Accumulates point-level rows (each expanded to an x and a y row) in COO form."""
+
+    def __init__(self) -> None:
+        self.rows: list[int] = []
+        self.cols: list[int] = []
+        self.vals: list[float] = []
+        self.tags: list[int] = []
+        self.fix_rows: list[int] = []
+        self.fix_cols: list[int] = []
+        self.fix_vals: list[float] = []
+        self.b_head: list[float] = []
+        self.n_rows = 0
+
+    def point_row(
+        self, terms: list[tuple[int, float, int]], fixed: list[tuple[int, float]]
+    ) -> None:
+        """Two scalar rows ``sum coeff * var_point = b`` with ``b = sum f_coeff * fixed_point``.
+
+        ``terms``: (variable point index, coefficient, tag); ``fixed``: (fixed point index 0..5,
+        coefficient of its value in b).
+        """
+        for d in range(2):
+            row = self.n_rows + d
+            for col, val, tag in terms:
+                self.rows.append(row)
+                self.cols.append(2 * col + d)
+                self.vals.append(val)
+                self.tags.append(tag)
+            for fcol, fval in fixed:
+                self.fix_rows.append(row)
+                self.fix_cols.append(2 * fcol + d)
+                self.fix_vals.append(fval)
+            self.b_head.append(0.0)
+        self.n_rows += 2
+
+    def head_row(self) -> None:
+        self.b_head.append(1.0)
+        self.n_rows += 1
+
+
+@lru_cache(maxsize=256)
+def _template(m: int, has_jerk: bool) -> _Template:
+    if m < 4:
+        raise ValueError(f"need at least 4 knot intervals, got {m}")
+    fixed_index = {0: 0, 1: 1, 2: 2, m: 3, m + 1: 4, m + 2: 5}
+    n_p, n_v, n_a, n_j = m - 3, m + 2, m + 1, m
+    o_v, o_a, o_j = n_p, n_p + n_v, n_p + n_v + n_a
+    n_points = o_j + n_j
+
+    def pos_terms(cp: int, coeff: float) -> tuple[list, list]:
+        """Split ``coeff * P_cp`` into a variable term or a (negated, moved to b) fixed term."""
+        if cp in fixed_index:
+            return [], [(fixed_index[cp], -coeff)]
+        return [(cp - 3, coeff, _TAG_CONST)], []
+
+    bld = _Builder()
+    cones: list[tuple[str, int]] = []
+    # Equality links (Eq. 27): P_{k+1} - P_k - alpha V_k = 0, V_{k+1} - V_k - beta A_k = 0,
+    # A_{k+1} - A_k - gamma J_k = 0, all in scaled units.
+    n_eq_points = 0
+    for k in range(n_v):
+        t1, f1 = pos_terms(k + 1, 1.0)
+        t0, f0 = pos_terms(k, -1.0)
+        bld.point_row(t1 + t0 + [(o_v + k, -1.0, _TAG_ALPHA)], f1 + f0)
+        n_eq_points += 1
+    for k in range(n_a):
+        bld.point_row(
+            [
+                (o_v + k + 1, 1.0, _TAG_CONST),
+                (o_v + k, -1.0, _TAG_CONST),
+                (o_a + k, -1.0, _TAG_BETA),
+            ],
+            [],
+        )
+        n_eq_points += 1
+    for k in range(n_j):
+        bld.point_row(
+            [
+                (o_a + k + 1, 1.0, _TAG_CONST),
+                (o_a + k, -1.0, _TAG_CONST),
+                (o_j + k, -1.0, _TAG_GAMMA),
+            ],
+            [],
+        )
+        n_eq_points += 1
+    cones.append(("zero", 2 * n_eq_points))
+
+    # Cones |y| <= 1 written as s = (1, y) = b - A x, i.e. A = -(dy/dx), b = (1, y_fixed).
+    def cone(terms: list[tuple[int, float]], fixed: list[tuple[int, float]]) -> None:
+        bld.head_row()
+        bld.point_row([(c, -v, _TAG_CONST) for c, v in terms], fixed)
+        cones.append(("soc", 3))
+
+    check_rows: list[sp.csr_matrix] = []
+    check_kind: list[int] = []
+    bez = _bezier_stencil(m)
+    for i in range(bez.shape[0]):
+        lo, hi = bez.indptr[i], bez.indptr[i + 1]
+        cps, coeffs = bez.indices[lo:hi], bez.data[lo:hi]
+        terms, fixed = [], []
+        for cp, cf in zip(cps, coeffs, strict=True):
+            if cp in fixed_index:
+                fixed.append((fixed_index[cp], cf))
+            else:
+                terms.append((cp - 3, cf))
+        if terms:
+            cone(terms, fixed)
+        else:
+            row = np.zeros(6)
+            for fc, fv in fixed:
+                row[fc] += fv
+            check_rows.append(sp.csr_matrix(row[None, :]))
+            check_kind.append(_KIND_POS)
+    for k in range(n_v):
+        if k in (0, 1, m, m + 1):  # fixed by the boundary conditions: checked directly
+            row = np.zeros(6)
+            row[fixed_index[k + 1]] += 1.0
+            row[fixed_index[k]] -= 1.0
+            check_rows.append(sp.csr_matrix(row[None, :]))
+            check_kind.append(_KIND_VEL)
+        else:
+            cone([(o_v + k, 1.0)], [])
+    for k in range(1, m):  # A_0 = A_M = 0 by the boundary conditions
+        cone([(o_a + k, 1.0)], [])
+    if has_jerk:
+        for k in range(n_j):
+            cone([(o_j + k, 1.0)], [])
+
+    n_var = 2 * n_points
+    nnz = len(bld.vals)
+    coo = sp.coo_matrix(
+        (np.arange(1, nnz + 1, dtype=float), (bld.rows, bld.cols)), shape=(bld.n_rows, n_var)
+    )
+    a_ids = coo.tocsc()
+    a_ids.sort_indices()
+    perm = a_ids.data.astype(int) - 1
+    a_base = np.asarray(bld.vals)[perm]
+    a_tag = np.asarray(bld.tags)[perm]
+    a_pattern = sp.csc_matrix((a_base, a_ids.indices, a_ids.indptr), shape=a_ids.shape)
+    b_fixed = sp.csr_matrix((bld.fix_vals, (bld.fix_rows, bld.fix_cols)), shape=(bld.n_rows, 12))
+    fixed_check = sp.kron(sp.vstack(check_rows), sp.identity(2), format="csr")
+
+    jerk_cols = 2 * o_j + np.arange(2 * n_j)
+    p_diag = np.zeros(n_var)
+    p_diag[jerk_cols] = 1.0
+    solver = SocpSolver(
+        sp.diags(p_diag, format="csc"), np.zeros(n_var), a_pattern, np.asarray(bld.b_head), cones
+    )
+    return _Template(
+        m=m,
+        has_jerk=has_jerk,
+        n_var=n_var,
+        a_base=a_base,
+        a_tag=a_tag,
+        b_head=np.asarray(bld.b_head),
+        b_fixed=b_fixed,
+        fixed_check=fixed_check,
+        fixed_check_kind=np.asarray(check_kind, dtype=int),
+        jerk_cols=jerk_cols,
+        p_cols=np.arange(2 * n_p),
+        solver=solver,
+    )
+
+
+def _max_violation(cps: np.ndarray, region: Region, limits: Limits, dt: float) -> float:
+    """Largest relative violation of the hull constraints by the control points ``cps`` [m]."""
+    viol = np.linalg.norm(bezier_points(cps) - region.centre, axis=2).max() / region.radius
+    vel = np.linalg.norm(derivative_control_points(cps, dt, 1), axis=1).max() / limits.v_max
+    acc = np.linalg.norm(derivative_control_points(cps, dt, 2), axis=1).max() / limits.a_max
+    worst = max(viol, vel, acc)
+    if limits.j_max is not None:
+        jerk = np.linalg.norm(derivative_control_points(cps, dt, 3), axis=1).max() / limits.j_max
+        worst = max(worst, jerk)
+    return float(worst - 1.0)
+
+
+def solve_region(
+    region: Region,
+    limits: Limits,
+    duration: float,
+    n_intervals: int | None = None,
+    *,
+    knot_spacing: float = 0.1,
+    check_tol: float = 1e-6,
+) -> RegionSolution:
+    """Solve the minimum-jerk region SOCP for in-region duration ``duration`` [s].
+
+    ``n_intervals`` (``M >= 4``) defaults to :func:`knot_count`.  Returns a
+    :class:`RegionSolution`; status INFEASIBLE also covers boundary conditions that violate the
+    limits by themselves (e.g. ``|v_in| > v_max``), with a ``reason``.  A solver answer is
+    accepted only if the returned control points satisfy every hull constraint (Bezier points in
+    the disc, velocity/acceleration/jerk control points within the limits) to a relative
+    ``check_tol``; otherwise the status is NUMERICAL_FAILURE.
+    """
+    if not duration > 0:
+        raise ValueError("duration must be positive")
+    m = knot_count(duration, knot_spacing) if n_intervals is None else int(n_intervals)
+    has_jerk = limits.j_max is not None
+    tpl = _template(m, has_jerk)
+    dt = duration / m
+    r = region.radius
+
+    first, last = boundary_control_points(region, dt)
+    fixed = ((np.concatenate([first, last]) - region.centre) / r).ravel()  # 12 scaled values
+
+    def fail(status: SocpStatus, reason: str, t: float = 0.0, it: int = 0) -> RegionSolution:
+        return RegionSolution(status, None, dt, duration, m, t, it, reason=reason)
+
+    # Quantities fixed by the boundary conditions alone (kept out of the solver).
+    vals = np.linalg.norm((tpl.fixed_check @ fixed).reshape(-1, 2), axis=1)
+    bound = np.where(tpl.fixed_check_kind == _KIND_VEL, dt * limits.v_max / r, 1.0)
+    ratio = vals / bound
+    if ratio.size and ratio.max() > 1.0 + _BOUNDARY_TOL:
+        bad = int(np.argmax(ratio))
+        what = "velocity" if tpl.fixed_check_kind[bad] == _KIND_VEL else "position (disc)"
+        return fail(
+            SocpStatus.INFEASIBLE,
+            f"boundary conditions alone violate the {what} limit (ratio {ratio[bad]:.6g})",
+        )
+
+    # Scaled link coefficients: alpha = dt v_max / r, beta = dt a_max / v_max and
+    # gamma = dt j_max / a_max (jerk cps normalised by j_max) or 1 (normalised by a_max / dt).
+    alpha = dt * limits.v_max / r
+    beta = dt * limits.a_max / limits.v_max
+    gamma = dt * limits.j_max / limits.a_max if has_jerk else 1.0
+    factors = np.array([1.0, alpha, beta, gamma])
+    a_data = tpl.a_base * factors[tpl.a_tag]
+    b = tpl.b_head + tpl.b_fixed @ fixed
+    # Objective T/a_max^2 * int |jerk|^2 dt = T dt / a_max^2 * sum |j_ref J_k|^2 = M gamma^2 sum J^2
+    weight = m * gamma**2
+    p_data = np.full(tpl.jerk_cols.size, 2.0 * weight)
+
+    tpl.solver.update(P_data=p_data, A_data=a_data, b=b)
+    res = tpl.solver.solve()
+    if res.status is not SocpStatus.SOLVED:
+        return fail(res.status, f"solver status {res.raw_status}", res.solve_time_s, res.iterations)
+    free = res.x[tpl.p_cols].reshape(-1, 2)
+    cps = np.concatenate([first, free * r + region.centre, last])
+    viol = _max_violation(cps, region, limits, dt)
+    if viol > check_tol:
+        return fail(
+            SocpStatus.NUMERICAL_FAILURE,
+            f"solution violates a constraint by {viol:.3g} (relative)",
+            res.solve_time_s,
+            res.iterations,
+        )
+    return RegionSolution(
+        SocpStatus.SOLVED,
+        cps,
+        dt,
+        duration,
+        m,
+        res.solve_time_s,
+        res.iterations,
+        objective=res.objective,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Search for the shortest feasible duration
+# ----------------------------------------------------------------------------------------------
+
+
+def shortest_feasible_dwell(
+    region: Region,
+    limits: Limits,
+    t_min: float = 0.0,
+    *,
+    growth: float = 1.05,
+    rel_tol: float = 0.005,
+    t_max: float = 30.0,
+    knot_spacing: float = 0.1,
+) -> DwellResult:
+    """Shortest feasible in-region duration ``T >= t_min`` [s] and its trajectory.
+
+    Feasibility in ``T`` is not an interval at high speed (a fast straight pass is feasible for
+    ``T`` just above ``2 r / v_max``, then infeasible because the vehicle can neither slow down
+    nor turn inside the disc, then feasible again), so no bisection over the whole range is
+    done.  Instead: start at the physical lower bound :func:`duration_lower_bound`, scan upward
+    geometrically (``T <- T * growth``) until a feasible ``T`` is found, then bisect between it
+    and the previous (infeasible) scan point down to a relative width ``rel_tol``.  Feasible
+    islands narrower than one scan step can be missed.  A numerical failure of the solver is
+    treated as infeasible.  If no ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
+    """
+    if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
+        raise ValueError("need growth > 1 and 0 < rel_tol < 1")
+    t_lb = duration_lower_bound(region, limits, t_min)
+    t_lb = max(t_lb, 1e-3)
+    n_solves = 0
+    solver_time = 0.0
+    trace: list[tuple[float, str]] = []
+
+    def attempt(duration: float) -> RegionSolution:
+        nonlocal n_solves, solver_time
+        sol = solve_region(region, limits, duration, knot_spacing=knot_spacing)
+        n_solves += 1
+        solver_time += sol.solve_time_s
+        trace.append((duration, sol.status.value))
+        return sol
+
+    lo: float | None = None
+    found: RegionSolution | None = None
+    duration = t_lb
+    while duration <= t_max * (1.0 + 1e-12):
+        sol = attempt(duration)
+        if sol.feasible:
+            found = sol
+            break
+        lo = duration
+        if duration >= t_max:
+            break
+        duration = min(duration * growth, t_max)
+    if found is None:
+        speed = max(np.linalg.norm(region.v_in), np.linalg.norm(region.v_out))
+        raise InfeasibleRegion(
+            region.poi_id,
+            f"no feasible dwell up to {t_max:g} s with v_max={limits.v_max:g} m/s, "
+            f"a_max={limits.a_max:g} m/s^2"
+            + (f", j_max={limits.j_max:g} m/s^3" if limits.j_max is not None else "")
+            + f", r={region.radius:g} m and boundary speed {speed:g} m/s: "
+            "the turn is too sharp for the limits (cannot stop or turn inside the disc)",
+        )
+    if lo is not None:
+        hi_sol = found
+        hi = found.duration
+        while (hi - lo) > rel_tol * hi:
+            mid = 0.5 * (lo + hi)
+            sol = attempt(mid)
+            if sol.feasible:
+                hi, hi_sol = mid, sol
+            else:
+                lo = mid
+        found = hi_sol
+    return DwellResult(found, n_solves, solver_time, t_lb, tuple(trace))

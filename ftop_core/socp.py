@@ -1,0 +1,277 @@
+"""Thin adapter around Clarabel for second-order cone programs (the only module that imports it).
+
+Problem form (Clarabel's own)::
+
+    minimise    1/2 x^T P x + q^T x
+    subject to  A x + s = b,   s in K = K_1 x ... x K_m
+
+with each cone ``K_i`` given as ``("zero", n)`` (s = 0), ``("nonneg", n)`` (s >= 0) or
+``("soc", n)`` (s_0 >= ||s_1..s_{n-1}||, the Lorentz cone Q^n of paper Eq. 31).  ``P`` may be the
+full symmetric matrix or only its upper triangle; only the upper triangle is passed on.
+
+Clarabel's statuses are mapped to a three-valued :class:`SocpStatus`.  A solution is reported
+SOLVED only if, in addition to Clarabel saying Solved or AlmostSolved, the returned ``x`` is
+verified to satisfy every cone to ``feas_tol`` (absolute, on rows scaled by ``1 + |b_i|``).
+Callers should scale their rows so that the bounds are of order one.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import Enum
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = [
+    "ConeSpec",
+    "SocpResult",
+    "SocpSolver",
+    "SocpStatus",
+    "cone_violation",
+    "default_settings",
+    "solve_socp",
+]
+
+ConeSpec = tuple[str, int]
+
+_INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
+_SOLVED = {"Solved", "AlmostSolved"}
+
+
+class SocpStatus(Enum):
+    """Outcome of a solve."""
+
+    SOLVED = "solved"
+    INFEASIBLE = "infeasible"
+    NUMERICAL_FAILURE = "numerical_failure"
+
+
+@dataclass(frozen=True)
+class SocpResult:
+    """Result of one SOCP solve.
+
+    ``x`` is None unless the status is SOLVED.  ``objective`` is 1/2 x'Px + q'x (nan if not
+    solved), ``solve_time_s`` the wall time of Clarabel's ``solve`` [s], ``raw_status`` the name
+    of Clarabel's status and ``max_violation`` the largest verified cone violation of ``x``.
+    """
+
+    status: SocpStatus
+    x: np.ndarray | None
+    objective: float
+    solve_time_s: float
+    iterations: int
+    raw_status: str = ""
+    max_violation: float = float("nan")
+
+
+def default_settings(**overrides: object) -> clarabel.DefaultSettings:
+    """Clarabel settings used by the project: quiet, tight tolerances, data updates allowed."""
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.tol_gap_abs = 1e-8
+    s.tol_gap_rel = 1e-8
+    s.tol_feas = 1e-9
+    s.tol_infeas_abs = 1e-8
+    s.tol_infeas_rel = 1e-8
+    s.max_iter = 100
+    s.time_limit = 5.0
+    s.presolve_enable = False  # keeps the problem shape fixed so that update() is allowed
+    s.max_threads = 1
+    for key, value in overrides.items():
+        setattr(s, key, value)
+    return s
+
+
+def _cone_objects(cones: Sequence[ConeSpec]) -> list:
+    out = []
+    for kind, n in cones:
+        n = int(n)
+        if n <= 0:
+            raise ValueError(f"cone dimension must be positive, got {n}")
+        if kind == "zero":
+            out.append(clarabel.ZeroConeT(n))
+        elif kind == "nonneg":
+            out.append(clarabel.NonnegativeConeT(n))
+        elif kind == "soc":
+            out.append(clarabel.SecondOrderConeT(n))
+        else:
+            raise ValueError(f"unknown cone kind {kind!r}")
+    return out
+
+
+def cone_violation(slack: np.ndarray, cones: Sequence[ConeSpec], scale: np.ndarray) -> float:
+    """Largest violation of ``slack`` in the cones, each row divided by ``scale`` (>= 1)."""
+    worst = 0.0
+    i = 0
+    for kind, n in cones:
+        seg = slack[i : i + n]
+        sc = scale[i : i + n]
+        if kind == "zero":
+            v = float(np.max(np.abs(seg) / sc))
+        elif kind == "nonneg":
+            v = float(np.max(-seg / sc))
+        else:
+            v = float((np.linalg.norm(seg[1:]) - seg[0]) / np.max(sc))
+        worst = max(worst, v)
+        i += n
+    return worst
+
+
+def _vectorised_cone_violation(
+    slack: np.ndarray, kinds: np.ndarray, starts: np.ndarray, dims: np.ndarray, scale: np.ndarray
+) -> float:
+    """Fast path of :func:`cone_violation` for many equal-size cones (used per solve)."""
+    worst = 0.0
+    for kind in np.unique(kinds):
+        sel = kinds == kind
+        for d in np.unique(dims[sel]):
+            s0 = starts[sel & (dims == d)]
+            idx = s0[:, None] + np.arange(d)[None, :]
+            seg, sc = slack[idx], scale[idx]
+            if kind == 0:
+                v = np.abs(seg) / sc
+            elif kind == 1:
+                v = -seg / sc
+            else:
+                v = (np.linalg.norm(seg[:, 1:], axis=1) - seg[:, 0]) / sc.max(axis=1)
+            worst = max(worst, float(np.max(v)))
+    return worst
+
+
+class SocpSolver:
+    """A reusable SOCP (model: toppra's SolverWrapper).
+
+    Build once with a sparsity pattern, then change numbers with :meth:`update` and call
+    :meth:`solve` again; the pattern of ``P`` and ``A`` must not change between updates.
+    Not thread-safe.
+    """
+
+    def __init__(
+        self,
+        P: sp.spmatrix | np.ndarray,
+        q: np.ndarray,
+        A: sp.spmatrix | np.ndarray,
+        b: np.ndarray,
+        cones: Sequence[ConeSpec],
+        *,
+        feas_tol: float = 1e-7,
+        settings: clarabel.DefaultSettings | None = None,
+    ) -> None:
+        # private copies: update() writes into their data arrays
+        self._P = sp.triu(sp.csc_matrix(P, dtype=float, copy=True), format="csc")
+        self._P.sort_indices()
+        self._A = sp.csc_matrix(A, dtype=float, copy=True)
+        self._A.sort_indices()
+        self._q = np.asarray(q, dtype=float).copy()
+        self._b = np.asarray(b, dtype=float).copy()
+        self.cones = [(str(k), int(n)) for k, n in cones]
+        self._cone_objs = _cone_objects(self.cones)  # validates kinds and sizes
+        m, nvar = self._A.shape
+        if self._P.shape != (nvar, nvar) or self._q.shape != (nvar,) or self._b.shape != (m,):
+            raise ValueError("inconsistent problem dimensions")
+        if sum(n for _, n in self.cones) != m:
+            raise ValueError("cone dimensions do not add up to the number of rows of A")
+        kind_code = {"zero": 0, "nonneg": 1, "soc": 2}
+        dims = np.array([n for _, n in self.cones], dtype=int)
+        self._kinds = np.array([kind_code[k] for k, _ in self.cones], dtype=int)
+        self._dims = dims
+        self._starts = np.concatenate([[0], np.cumsum(dims)[:-1]]).astype(int)
+        self.feas_tol = float(feas_tol)
+        self._settings = settings if settings is not None else default_settings()
+        self._solver: clarabel.DefaultSolver | None = None
+        self._dirty: dict[str, np.ndarray] = {}
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(number of constraint rows, number of variables)."""
+        return self._A.shape
+
+    def update(
+        self,
+        *,
+        P_data: np.ndarray | None = None,
+        q: np.ndarray | None = None,
+        A_data: np.ndarray | None = None,
+        b: np.ndarray | None = None,
+    ) -> None:
+        """Replace numbers, keeping the sparsity pattern.
+
+        ``P_data``/``A_data`` are the CSC data arrays (upper triangle of P, sorted indices) in
+        the pattern given at construction.
+        """
+        if P_data is not None:
+            P_data = np.asarray(P_data, dtype=float)
+            if P_data.shape != self._P.data.shape:
+                raise ValueError("P_data does not match the sparsity pattern")
+            self._P.data[:] = P_data
+            self._dirty["P"] = self._P.data
+        if A_data is not None:
+            A_data = np.asarray(A_data, dtype=float)
+            if A_data.shape != self._A.data.shape:
+                raise ValueError("A_data does not match the sparsity pattern")
+            self._A.data[:] = A_data
+            self._dirty["A"] = self._A.data
+        if q is not None:
+            self._q[:] = np.asarray(q, dtype=float)
+            self._dirty["q"] = self._q
+        if b is not None:
+            self._b[:] = np.asarray(b, dtype=float)
+            self._dirty["b"] = self._b
+
+    def _ensure_solver(self) -> clarabel.DefaultSolver:
+        if self._solver is not None and self._dirty:
+            try:
+                self._solver.update(**{k: v.copy() for k, v in self._dirty.items()})
+            except Exception:  # pragma: no cover - data update refused: rebuild
+                self._solver = None
+        if self._solver is None:
+            self._solver = clarabel.DefaultSolver(
+                self._P, self._q, self._A, self._b, self._cone_objs, self._settings
+            )
+        self._dirty = {}
+        return self._solver
+
+    def solve(self) -> SocpResult:
+        """Solve the current problem and map the outcome to a :class:`SocpResult`."""
+        t0 = time.perf_counter()
+        solver = self._ensure_solver()
+        sol = solver.solve()
+        elapsed = time.perf_counter() - t0
+        raw = str(sol.status).split(".")[-1]
+        iters = int(sol.iterations)
+        if raw in _INFEASIBLE:
+            return SocpResult(SocpStatus.INFEASIBLE, None, float("nan"), elapsed, iters, raw)
+        if raw not in _SOLVED:
+            return SocpResult(SocpStatus.NUMERICAL_FAILURE, None, float("nan"), elapsed, iters, raw)
+        x = np.asarray(sol.x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            return SocpResult(SocpStatus.NUMERICAL_FAILURE, None, float("nan"), elapsed, iters, raw)
+        slack = self._b - self._A @ x
+        viol = _vectorised_cone_violation(
+            slack, self._kinds, self._starts, self._dims, 1.0 + np.abs(self._b)
+        )
+        if viol > self.feas_tol:
+            return SocpResult(
+                SocpStatus.NUMERICAL_FAILURE, None, float("nan"), elapsed, iters, raw, viol
+            )
+        Px = self._P @ x + self._P.T @ x - self._P.diagonal() * x
+        obj = float(0.5 * x @ Px + self._q @ x)
+        return SocpResult(SocpStatus.SOLVED, x, obj, elapsed, iters, raw, viol)
+
+
+def solve_socp(
+    P: sp.spmatrix | np.ndarray,
+    q: np.ndarray,
+    A: sp.spmatrix | np.ndarray,
+    b: np.ndarray,
+    cones: Sequence[ConeSpec],
+    *,
+    feas_tol: float = 1e-7,
+    settings: clarabel.DefaultSettings | None = None,
+) -> SocpResult:
+    """Solve one SOCP given in the plain form of this module (see module docstring)."""
+    return SocpSolver(P, q, A, b, cones, feas_tol=feas_tol, settings=settings).solve()

@@ -1,0 +1,233 @@
+"""Tests of the region SOCP and the shortest-dwell search (real Clarabel, dense sampling)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftop_core import bspline
+from ftop_core.region import (
+    InfeasibleRegion,
+    Limits,
+    Region,
+    duration_lower_bound,
+    knot_count,
+    shortest_feasible_dwell,
+    solve_region,
+)
+from ftop_core.socp import SocpStatus
+
+R = 10.0
+A_MAX = 17.3
+
+
+def turn_region(turn_deg: float, speed: float, radius: float = R, poi_id: object = 7) -> Region:
+    """Radial entry at (-r, 0) heading +x; radial exit in the direction rotated by turn_deg."""
+    centre = np.array([100.0, -50.0])
+    d = np.array([np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))])
+    return Region(
+        poi_id,
+        centre,
+        radius,
+        centre + np.array([-radius, 0.0]),
+        np.array([speed, 0.0]),
+        centre + radius * d,
+        speed * d,
+    )
+
+
+def assert_trajectory_ok(region: Region, limits: Limits, sol) -> None:
+    """Dense sampling (1 ms) of the returned spline against all constraints and the boundary."""
+    assert sol.status is SocpStatus.SOLVED
+    c, dt = sol.control_points, sol.dt
+    assert c.shape == (sol.n_intervals + 3, 2)
+    assert sol.duration == pytest.approx(sol.n_intervals * dt, rel=1e-12)
+    t = np.append(np.arange(0.0, sol.duration, 1e-3), sol.duration)
+    pos = bspline.evaluate(c, dt, t)
+    vel = bspline.evaluate(c, dt, t, 1)
+    acc = bspline.evaluate(c, dt, t, 2)
+    jerk = bspline.evaluate(c, dt, t, 3)
+    tol = 1 + 1e-6
+    assert np.linalg.norm(pos - region.centre, axis=1).max() <= region.radius * tol
+    assert np.linalg.norm(vel, axis=1).max() <= limits.v_max * tol
+    assert np.linalg.norm(acc, axis=1).max() <= limits.a_max * tol
+    if limits.j_max is not None:
+        assert np.linalg.norm(jerk, axis=1).max() <= limits.j_max * tol
+    for end, p_ref, v_ref in (
+        ("start", region.p_in, region.v_in),
+        ("end", region.p_out, region.v_out),
+    ):
+        p, v, a = bspline.boundary_state(c, dt, end)
+        np.testing.assert_allclose(p, p_ref, atol=1e-9)
+        np.testing.assert_allclose(v, v_ref, atol=1e-9)
+        np.testing.assert_allclose(a, 0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("turn", "duration", "j_max"),
+    [(0.0, 2.0, None), (90.0, 2.5, None), (180.0, 3.0, None), (45.0, 2.0, 1000.0)],
+)
+def test_solution_satisfies_constraints_everywhere(turn, duration, j_max):
+    limits = Limits(16.0, A_MAX, j_max)
+    region = turn_region(turn, 16.0)
+    sol = solve_region(region, limits, duration)
+    assert sol.n_intervals == knot_count(duration)
+    assert_trajectory_ok(region, limits, sol)
+    assert np.isfinite(sol.objective) and sol.objective >= 0.0
+
+
+def test_boundary_control_points_fix_entry_and_exit_state():
+    region = turn_region(60.0, 12.0)
+    sol = solve_region(region, Limits(12.0, A_MAX), 2.0, n_intervals=20)
+    c, dt = sol.control_points, sol.dt
+    np.testing.assert_allclose(c[1], region.p_in, atol=1e-12)
+    np.testing.assert_allclose(c[0], region.p_in - region.v_in * dt, atol=1e-12)
+    np.testing.assert_allclose(c[2], region.p_in + region.v_in * dt, atol=1e-12)
+    np.testing.assert_allclose(c[-2], region.p_out, atol=1e-12)
+    np.testing.assert_allclose(c[-3], region.p_out - region.v_out * dt, atol=1e-12)
+    np.testing.assert_allclose(c[-1], region.p_out + region.v_out * dt, atol=1e-12)
+    assert_trajectory_ok(region, Limits(12.0, A_MAX), sol)
+
+
+def test_jerk_limit_is_enforced():
+    region = turn_region(90.0, 12.0)
+    loose = solve_region(region, Limits(12.0, A_MAX), 2.5)
+    jerk_free = np.abs(bspline.derivative_control_points(loose.control_points, loose.dt, 3))
+    j_max = 0.9 * np.linalg.norm(jerk_free.reshape(-1, 2), axis=1).max()
+    limits = Limits(12.0, A_MAX, j_max)
+    tight = solve_region(region, limits, 2.5)
+    assert_trajectory_ok(region, limits, tight)
+    assert tight.objective >= loose.objective * (1 - 1e-6)
+
+
+def test_fine_grid_well_conditioned_and_consistent():
+    """M = 200 solves and gives the same trajectory as M = 50; nested refinement never hurts."""
+    limits = Limits(16.0, A_MAX)
+    region = turn_region(90.0, 16.0)
+    sols = {m: solve_region(region, limits, 2.5, n_intervals=m) for m in (50, 100, 200)}
+    for sol in sols.values():
+        assert_trajectory_ok(region, limits, sol)
+    t = np.linspace(0.0, 2.5, 400)
+    p50 = bspline.evaluate(sols[50].control_points, sols[50].dt, t)
+    p200 = bspline.evaluate(sols[200].control_points, sols[200].dt, t)
+    assert np.abs(p50 - p200).max() < 0.02  # metres
+    # the M = 100 and 200 spaces contain the M = 50 space: the optimum can only improve
+    assert sols[100].objective <= sols[50].objective * (1 + 1e-6)
+    assert sols[200].objective <= sols[100].objective * (1 + 1e-6)
+
+
+def _refine(c: np.ndarray) -> np.ndarray:
+    """Dyadic knot insertion of a uniform cubic B-spline (edge and vertex points)."""
+    edges = 0.5 * (c[:-1] + c[1:])
+    verts = (c[:-2] + 6.0 * c[1:-1] + c[2:]) / 8.0
+    out = np.empty((2 * len(c) - 3, c.shape[1]))
+    out[0::2] = edges
+    out[1::2] = verts
+    return out
+
+
+def test_knot_insertion_keeps_feasibility():
+    limits = Limits(16.0, A_MAX)
+    region = turn_region(135.0, 16.0)
+    coarse = solve_region(region, limits, 2.4, n_intervals=24)
+    fine_c, fine_dt = _refine(coarse.control_points), coarse.dt / 2
+    t = np.linspace(0.0, 2.4, 300)
+    np.testing.assert_allclose(
+        bspline.evaluate(fine_c, fine_dt, t), bspline.evaluate(coarse.control_points, coarse.dt, t)
+    )
+    # the refined boundary control points have the boundary-condition pattern for dt / 2 ...
+    np.testing.assert_allclose(fine_c[0], region.p_in - region.v_in * fine_dt, atol=1e-9)
+    np.testing.assert_allclose(fine_c[2], region.p_in + region.v_in * fine_dt, atol=1e-9)
+    # ... and every hull constraint of the M = 48 problem holds
+    bez = bspline.bezier_points(fine_c)
+    assert np.linalg.norm(bez - region.centre, axis=2).max() <= R * (1 + 1e-7)
+    v = bspline.derivative_control_points(fine_c, fine_dt, 1)
+    a = bspline.derivative_control_points(fine_c, fine_dt, 2)
+    assert np.linalg.norm(v, axis=1).max() <= limits.v_max * (1 + 1e-7)
+    assert np.linalg.norm(a, axis=1).max() <= limits.a_max * (1 + 1e-7)
+    fine = solve_region(region, limits, 2.4, n_intervals=48)
+    assert fine.feasible and fine.objective <= coarse.objective * (1 + 1e-6)
+
+
+def test_infeasible_below_physical_lower_bound():
+    limits = Limits(16.0, A_MAX)
+    straight = turn_region(0.0, 16.0)
+    assert solve_region(straight, limits, 0.95 * 2 * R / 16.0).status is SocpStatus.INFEASIBLE
+    u_turn = turn_region(180.0, 16.0)
+    assert solve_region(u_turn, limits, 0.9 * 2 * 16.0 / A_MAX).status is SocpStatus.INFEASIBLE
+
+
+def test_boundary_violating_limits_is_infeasible_without_solving():
+    sol = solve_region(turn_region(0.0, 18.0), Limits(16.0, A_MAX), 2.0)
+    assert sol.status is SocpStatus.INFEASIBLE
+    assert "velocity" in sol.reason and sol.iterations == 0
+
+
+def test_straight_pass_feasible_at_crossing_time():
+    limits = Limits(16.0, A_MAX)
+    region = turn_region(0.0, 16.0)
+    t_cross = 2 * R / 16.0  # 1.25 s
+    res = shortest_feasible_dwell(region, limits)
+    assert t_cross * (1 - 1e-9) <= res.solution.duration <= t_cross * 1.006
+    assert_trajectory_ok(region, limits, res.solution)
+    assert res.n_solves >= 1 and res.solver_time_s > 0
+    near = solve_region(region, limits, t_cross * 1.002)
+    assert_trajectory_ok(region, limits, near)
+
+
+def test_feasible_durations_are_not_an_interval_at_high_speed():
+    limits = Limits(20.0, A_MAX)
+    region = turn_region(0.0, 20.0)
+    assert solve_region(region, limits, 1.05).feasible
+    assert solve_region(region, limits, 2.2).status is SocpStatus.INFEASIBLE
+    assert solve_region(region, limits, 4.5).feasible
+    res = shortest_feasible_dwell(region, limits, t_min=1.6)
+    assert res.solution.duration > 2.2  # the scan does not stop in the gap
+    assert_trajectory_ok(region, limits, res.solution)
+
+
+def test_u_turn_needs_bang_bang_time():
+    for speed in (12.0, 16.0, 20.0):
+        limits = Limits(speed, A_MAX)
+        region = turn_region(180.0, speed)
+        res = shortest_feasible_dwell(region, limits)
+        t_bang = 2 * speed / A_MAX
+        assert t_bang <= res.solution.duration <= 1.1 * t_bang
+        assert_trajectory_ok(region, limits, res.solution)
+
+
+def test_search_result_is_minimal_to_tolerance():
+    limits = Limits(16.0, A_MAX)
+    region = turn_region(90.0, 16.0)
+    res = shortest_feasible_dwell(region, limits, rel_tol=0.005)
+    t_found = res.solution.duration
+    assert t_found >= duration_lower_bound(region, limits)
+    infeasible_below = [t for t, status in res.trace if status != "solved" and t < t_found]
+    assert infeasible_below and max(infeasible_below) >= t_found * (1 - 0.0051)
+    assert not solve_region(region, limits, max(infeasible_below)).feasible
+
+
+def test_t_min_is_respected():
+    limits = Limits(16.0, A_MAX)
+    res = shortest_feasible_dwell(turn_region(0.0, 16.0), limits, t_min=3.0)
+    assert res.solution.duration == pytest.approx(3.0)
+    assert res.n_solves == 1
+
+
+def test_impossible_turn_raises_with_poi_id():
+    region = turn_region(90.0, 20.0, radius=1.0, poi_id="poi-42")
+    with pytest.raises(InfeasibleRegion) as info:
+        shortest_feasible_dwell(region, Limits(20.0, 5.0), t_max=12.0)
+    assert info.value.poi_id == "poi-42"
+    assert "poi-42" in str(info.value)
+    assert "12 s" in info.value.reason and "r=1" in info.value.reason
+
+
+def test_input_validation():
+    with pytest.raises(ValueError):
+        Limits(-1.0, 2.0)
+    with pytest.raises(ValueError):
+        Region(1, [0.0, 0.0], 1.0, [0.0], [1.0, 0.0], [0.0, 0.0], [1.0, 0.0])
+    with pytest.raises(ValueError):
+        solve_region(turn_region(0.0, 10.0), Limits(10.0, A_MAX), 2.0, n_intervals=3)
+    assert knot_count(0.05) == 8 and knot_count(1.25) == 13 and knot_count(100.0) == 200
