@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .errors import PlanFormatError, PlanningError
 from .problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from .scenario import PAPER_VEHICLE, paper_scenario
 from .uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
@@ -151,6 +152,65 @@ def _cmd_bound(args: argparse.Namespace) -> int:
     return 0
 
 
+PLAN_METHODS = ("ftop", "constant", "linear", "gka2019")
+
+
+def _plan_for(problem: Problem, method: str, observations: str = "exact"):  # noqa: ANN202
+    """Plan with f-TOP or one of the baselines (all return the same Plan type)."""
+    if method == "ftop":
+        from .plan import PlanOptions, plan
+
+        return plan(problem, PlanOptions(observations=observations))
+    from .baselines import plan_baseline
+
+    return plan_baseline(problem, method)
+
+
+def write_samples_csv(plan_result, path: str | Path, step: float) -> int:  # noqa: ANN001
+    """One loop sampled from t = 0 to t = loop_time inclusive: t,x,y,z,vx,vy,vz,ax,ay,az."""
+    period = plan_result.loop_time
+    count = int(np.floor(period / step + 1e-9)) + 1
+    times = np.arange(count) * step
+    if times[-1] < period - 1e-9:
+        times = np.append(times, period)
+    sample = plan_result.trajectory.sample(times)
+    # at t = loop_time report the end of the loop (the same state as t = 0, periodic)
+    table = np.column_stack([times, sample.position, sample.velocity, sample.acceleration])
+    output = Path(path)
+    temporary = output.with_name(f".{output.name}.tmp")
+    with temporary.open("w", encoding="utf-8") as handle:
+        handle.write("t,x,y,z,vx,vy,vz,ax,ay,az\n")
+        np.savetxt(handle, table, delimiter=",", fmt="%.9g")
+    temporary.replace(output)
+    return times.size
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .planfile import save_plan
+
+    if not (np.isfinite(args.dt) and args.dt > 0):
+        raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
+    problem = load_problem(args.problem)
+    result = _plan_for(problem, args.method, args.observations)
+    save_plan(result, args.output)
+    message = (
+        f"{args.output}: {args.method}, {len(problem.pois)} POIs, loop {result.loop_time:g} s, "
+        f"worst bound {result.max_variance:.6g}"
+    )
+    if "planning_time_s" in result.stats:
+        message += f", planned in {result.stats['planning_time_s']:.2f} s"
+    if args.samples:
+        rows = write_samples_csv(result, args.samples, args.dt)
+        message += f"; {rows} samples -> {args.samples}"
+    if args.plot:
+        from .plotting import plot_plan
+
+        plot_plan(problem, result, args.plot)
+        message += f"; plot -> {args.plot}"
+    print(message)
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports errors in the same one-line style, exit status 2."""
 
@@ -201,6 +261,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bound.add_argument("--json", action="store_true", help="print JSON")
     bound.set_defaults(func=_cmd_bound)
+
+    planner = commands.add_parser("plan", help="plan a monitoring trajectory (f-TOP or a baseline)")
+    planner.add_argument("problem", help="problem YAML file")
+    planner.add_argument("-o", "--output", required=True, help="plan JSON file to write")
+    planner.add_argument("--method", choices=PLAN_METHODS, default="ftop",
+                         help="planner (default ftop)")
+    planner.add_argument("--observations", choices=("exact", "gka"), default="exact",
+                         help="f-TOP observation counts: exact optimum (default) or greedy GKA")
+    planner.add_argument("--samples", help="CSV of one loop: t,x,y,z,vx,vy,vz,ax,ay,az")
+    planner.add_argument("--dt", type=float, default=0.01, help="CSV sample step, s")
+    planner.add_argument("--plot", help="PNG figure of the plan")
+    planner.set_defaults(func=_cmd_plan)
+
+    try:
+        from .sim_cli import register
+    except ImportError:  # the simulation commands are optional in a partial install
+        register = None
+    if register is not None:
+        register(commands)
     return parser
 
 
@@ -211,7 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Callable[[argparse.Namespace], int] = args.func
     try:
         return handler(args)
-    except (ProblemError, CommandError, OSError) as error:
+    except (ProblemError, CommandError, PlanningError, PlanFormatError, OSError) as error:
         print(f"ftop {args.command}: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -54,6 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ftop_core.bspline import BEZIER_MATRIX, bezier_points, derivative_control_points
+from ftop_core.errors import PlanningError
 from ftop_core.socp import SocpSolver, SocpStatus
 
 __all__ = [
@@ -72,7 +73,7 @@ __all__ = [
 _BOUNDARY_TOL = 1e-9  # relative tolerance on quantities fixed by the boundary conditions
 
 
-class InfeasibleRegion(Exception):
+class InfeasibleRegion(PlanningError):
     """No feasible in-region trajectory was found for POI ``poi_id``; ``reason`` says why."""
 
     def __init__(self, poi_id: object, reason: str) -> None:

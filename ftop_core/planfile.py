@@ -1,0 +1,169 @@
+"""The result of planning (:class:`Plan`) and its JSON file format (``plan.json``).
+
+plan.json (keys are a contract; more may be added)::
+
+    {"format": "ftop.plan", "version": 1, "method": "ftop",
+     "loop_time": s, "max_variance": ..., "order": [ids in visit order],
+     "pois": [{"id", "observations", "peak_variance", "dwell": [t_in, t_out]}],   # problem order
+     "trajectory": {...}, "limits": {"v_max", "a_max", "j_max"}, "sampling_rate_hz": f_s,
+     "stats": {...}}
+
+``trajectory`` is :meth:`ftop_core.trajectory.Trajectory.to_dict`; times are seconds from the
+loop start, positions metres ENU.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import PlanFormatError
+from .trajectory import Trajectory, TrajectoryFormatError
+
+__all__ = ["Plan", "PLAN_FORMAT_VERSION", "plan_to_dict", "plan_from_dict", "save_plan",
+           "load_plan"]
+
+PLAN_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned monitoring loop.
+
+    Attributes:
+        method: "ftop", "constant", "linear" or "gka2019".
+        trajectory: the periodic trajectory (period = ``loop_time``).
+        poi_ids: POI ids in problem order; the arrays below follow it.
+        order: POI ids in visit order.
+        observations: (N,) observations per loop each POI is planned to get (d_i).
+        peak_variance: (N,) steady-state peak variance of each POI (the bound).
+        max_variance: max of ``peak_variance``.
+        loop_time: loop period, s.
+        v_max, a_max, j_max: limits the plan was made with (m/s, m/s^2, m/s^3 or None).
+        sampling_rate: f_s, Hz.
+        stats: solver statistics (JSON-friendly values).
+    """
+
+    method: str
+    trajectory: Trajectory
+    poi_ids: tuple[str, ...]
+    order: tuple[str, ...]
+    observations: np.ndarray
+    peak_variance: np.ndarray
+    max_variance: float
+    loop_time: float
+    v_max: float
+    a_max: float | None
+    j_max: float | None
+    sampling_rate: float
+    stats: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_json_value(v) for v in value.tolist()]
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        number = float(value)
+        return number if math.isfinite(number) else None
+    return value
+
+
+def plan_to_dict(plan: Plan) -> dict[str, Any]:
+    """plan.json content (see module docstring)."""
+    dwell = plan.trajectory.dwell
+    return {
+        "format": "ftop.plan",
+        "version": PLAN_FORMAT_VERSION,
+        "method": plan.method,
+        "loop_time": float(plan.loop_time),
+        "max_variance": _json_value(plan.max_variance),
+        "order": list(plan.order),
+        "pois": [
+            {
+                "id": poi_id,
+                "observations": int(plan.observations[index]),
+                "peak_variance": _json_value(plan.peak_variance[index]),
+                "dwell": [float(x) for x in dwell[poi_id]] if poi_id in dwell else None,
+            }
+            for index, poi_id in enumerate(plan.poi_ids)
+        ],
+        "trajectory": plan.trajectory.to_dict(),
+        "limits": {"v_max": plan.v_max, "a_max": plan.a_max, "j_max": plan.j_max},
+        "sampling_rate_hz": plan.sampling_rate,
+        "stats": _json_value(dict(plan.stats)),
+    }
+
+
+def plan_from_dict(data: Any) -> Plan:
+    """Rebuild a :class:`Plan`; raises :class:`PlanFormatError` on anything unexpected."""
+    if not isinstance(data, Mapping) or data.get("format") != "ftop.plan":
+        raise PlanFormatError("not an ftop plan (missing \"format\": \"ftop.plan\")")
+    if data.get("version") != PLAN_FORMAT_VERSION:
+        raise PlanFormatError(
+            f"plan format version {data.get('version')!r} is not supported "
+            f"(this ftop reads version {PLAN_FORMAT_VERSION}); re-run ftop plan"
+        )
+    try:
+        trajectory = Trajectory.from_dict(data["trajectory"])
+        pois = data["pois"]
+        limits = data["limits"]
+        peaks = np.array(
+            [math.inf if p["peak_variance"] is None else float(p["peak_variance"]) for p in pois]
+        )
+        max_variance = math.inf if data["max_variance"] is None else float(data["max_variance"])
+        return Plan(
+            method=str(data["method"]),
+            trajectory=trajectory,
+            poi_ids=tuple(str(p["id"]) for p in pois),
+            order=tuple(str(x) for x in data["order"]),
+            observations=np.array([int(p["observations"]) for p in pois], dtype=np.int64),
+            peak_variance=peaks,
+            max_variance=max_variance,
+            loop_time=float(data["loop_time"]),
+            v_max=float(limits["v_max"]),
+            a_max=None if limits.get("a_max") is None else float(limits["a_max"]),
+            j_max=None if limits.get("j_max") is None else float(limits["j_max"]),
+            sampling_rate=float(data["sampling_rate_hz"]),
+            stats=dict(data.get("stats", {})),
+        )
+    except TrajectoryFormatError as error:
+        raise PlanFormatError(str(error)) from error
+    except (KeyError, TypeError, ValueError) as error:
+        raise PlanFormatError(f"malformed plan file ({type(error).__name__}: {error})") from error
+
+
+def save_plan(plan: Plan, path: str | Path) -> None:
+    """Write plan.json atomically."""
+    file = Path(path)
+    temporary = file.with_name(f".{file.name}.tmp")
+    temporary.write_text(json.dumps(plan_to_dict(plan), indent=1) + "\n", encoding="utf-8")
+    temporary.replace(file)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read plan.json; raises :class:`PlanFormatError` on a corrupt or foreign file."""
+    file = Path(path)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as error:
+        raise PlanFormatError(f"{file}: cannot read: {error.strerror or error}") from error
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise PlanFormatError(f"{file}: not valid JSON ({error})") from error
+    try:
+        return plan_from_dict(data)
+    except PlanFormatError as error:
+        raise PlanFormatError(f"{file}: {error}") from error

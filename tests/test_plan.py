@@ -1,0 +1,187 @@
+"""f-TOP planning guarantees, each checked by dense sampling or an independent Kalman filter."""
+
+import numpy as np
+import pytest
+
+from ftop_core.errors import PlanningError
+from ftop_core.observability import INSIDE_TOLERANCE
+from ftop_core.plan import PlanOptions, plan
+from ftop_core.planfile import plan_from_dict, plan_to_dict
+from ftop_core.problem import Poi, Problem, Vehicle
+from ftop_core.region import InfeasibleRegion
+from ftop_core.scenario import paper_scenario
+from ftop_core.trajectory import Trajectory
+from ftop_core.uncertainty import steady_state_peak
+
+
+@pytest.fixture(scope="module")
+def small_plan():
+    problem = paper_scenario(10, seed=3, size=200.0)
+    return problem, plan(problem)
+
+
+@pytest.fixture(scope="module")
+def jerk_plan():
+    base = paper_scenario(6, seed=8, size=150.0)
+    problem = Problem(base.pois, Vehicle(12.0, 15.0, 20.0, j_max=60.0), base.sampling_rate)
+    return problem, plan(problem)
+
+
+def dense(result, step=1e-3):
+    return result.trajectory.sample(np.arange(0.0, result.loop_time, step))
+
+
+@pytest.mark.parametrize("which", ["small_plan", "jerk_plan"])
+def test_limits_hold_at_every_instant(which, request):
+    problem, result = request.getfixturevalue(which)
+    sample = dense(result)
+    vehicle = problem.vehicle
+    assert np.linalg.norm(sample.velocity, axis=1).max() <= vehicle.v_max * (1 + 1e-6)
+    assert np.linalg.norm(sample.acceleration, axis=1).max() <= vehicle.a_max * (1 + 1e-6)
+    if vehicle.j_max is not None:
+        assert np.linalg.norm(sample.jerk, axis=1).max() <= vehicle.j_max * (1 + 1e-6)
+    assert np.allclose(sample.position[:, 2], vehicle.altitude)
+
+
+@pytest.mark.parametrize("which", ["small_plan", "jerk_plan"])
+def test_position_velocity_acceleration_continuous_and_periodic(which, request):
+    _, result = request.getfixturevalue(which)
+    segments = result.trajectory.segments
+    for current, following in zip(segments, segments[1:] + segments[:1], strict=True):
+        end = [current.evaluate(np.array([current.duration]), k)[0] for k in range(3)]
+        start = [following.evaluate(np.array([0.0]), k)[0] for k in range(3)]
+        for k in range(3):
+            assert np.allclose(end[k], start[k], atol=1e-6), (k, end[k], start[k])
+    # and through the public sampler, on both sides of every junction
+    junctions = np.array([s.start_time for s in segments] + [result.loop_time])
+    eps = 1e-7
+    left = result.trajectory.sample(junctions - eps)
+    right = result.trajectory.sample(junctions + eps)
+    assert np.abs(left.position - right.position).max() < 1e-4
+    assert np.abs(left.velocity - right.velocity).max() < 1e-4
+    assert np.abs(left.acceleration - right.acceleration).max() < 1e-3
+
+
+def test_every_poi_has_a_dwell_window_of_its_observations(small_plan):
+    problem, result = small_plan
+    gka = dict(zip(result.order, result.stats["gka_observations"], strict=True))
+    for poi in problem.pois:
+        t_in, t_out = result.trajectory.dwell[poi.id]
+        assert (t_out - t_in) * problem.sampling_rate >= gka[poi.id] - 1e-9
+        t = np.linspace(t_in, t_out, 2001)
+        xy = result.trajectory.sample(t).position[:, :2]
+        assert np.hypot(*(xy - poi.position[:2]).T).max() <= poi.radius * (1 + 1e-6)
+    index = {p: k for k, p in enumerate(result.poi_ids)}
+    assert all(result.observations[index[p]] >= gka[p] for p in gka)
+
+
+def kalman_peaks_over_phases(problem, result, phases):
+    """Brute force: sample the planned positions at every phase, filter until periodic."""
+    h = 1.0 / problem.sampling_rate
+    k = int(round(result.loop_time * problem.sampling_rate))
+    t = phases[:, None] + h * np.arange(k)[None, :]
+    xy = result.trajectory.sample(t.ravel()).position[:, :2].reshape(len(phases), k, 2)
+    centres, radii = problem.centres_xy, problem.radii
+    distance = np.linalg.norm(xy[:, :, None, :] - centres[None, None], axis=3)
+    observed = distance <= radii * (1 + INSIDE_TOLERANCE)  # (phases, k, N)
+    w, v = problem.process_noise, problem.measurement_noise
+    prior = np.broadcast_to(100 * w, (len(phases), len(w))).copy()
+    for _loop in range(400):
+        start, peak = prior.copy(), np.zeros_like(prior)
+        for m in range(k):
+            hit = observed[:, m, :]
+            peak = np.where(hit, np.maximum(peak, prior), peak)
+            prior = np.where(hit, prior * v / (prior + v), prior) + w * h
+        if np.all(np.abs(prior - start) <= 1e-13 * prior):
+            break
+    return peak.max(axis=0)
+
+
+def test_reported_bound_equals_kalman_filter_on_the_trajectory(small_plan):
+    problem, result = small_plan
+    phases = np.linspace(0.0, 1.0 / problem.sampling_rate, 400, endpoint=False)
+    simulated = kalman_peaks_over_phases(problem, result, phases)
+    np.testing.assert_allclose(simulated, result.peak_variance, rtol=1e-7)
+    assert result.max_variance == pytest.approx(simulated.max(), rel=1e-7)
+
+
+def test_bound_is_the_closed_form_of_the_observations_when_no_link_crosses(small_plan):
+    problem, result = small_plan
+    k = int(round(result.loop_time * problem.sampling_rate))
+    closed = steady_state_peak(problem.process_noise, problem.measurement_noise,
+                               problem.sampling_rate, k, result.observations)
+    assert np.all(result.peak_variance <= closed * (1 + 1e-9))  # crossings only help
+    assert result.loop_time * problem.sampling_rate == pytest.approx(k, abs=1e-9)
+
+
+def test_plan_round_trips_through_json(small_plan):
+    _, result = small_plan
+    again = plan_from_dict(plan_to_dict(result))
+    t = np.linspace(-3.0, 2 * result.loop_time, 997)
+    a, b = result.trajectory.sample(t), again.trajectory.sample(t)
+    for name in ("position", "velocity", "acceleration", "jerk"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    np.testing.assert_array_equal(again.observations, result.observations)
+    assert again.order == result.order and again.loop_time == result.loop_time
+    assert isinstance(again.trajectory, Trajectory)
+
+
+def test_gka_option_is_never_better_than_exact(small_plan):
+    problem, exact = small_plan
+    greedy = plan(problem, PlanOptions(observations="gka"))
+    assert greedy.stats["gka_bound"] >= exact.stats["gka_bound"] * (1 - 1e-12)
+
+
+def two_pois(**vehicle):
+    pois = (
+        Poi("a", (0.0, 0.0, 5.0), 10.0, 0.5, 40.0),
+        Poi("b", (120.0, 30.0, 35.0), 10.0, 0.2, 40.0),
+    )
+    return Problem(pois, Vehicle(**{"v_max": 16.0, "a_max": 17.3, "altitude": 20.0, **vehicle}),
+                   1.0)
+
+
+def check_guarantees(problem, result):
+    sample = dense(result, 2e-3)
+    assert np.linalg.norm(sample.velocity, axis=1).max() <= problem.vehicle.v_max * (1 + 1e-6)
+    assert np.linalg.norm(sample.acceleration, axis=1).max() <= problem.vehicle.a_max * (1 + 1e-6)
+    assert np.all(np.isfinite(result.peak_variance)) and np.all(result.observations >= 1)
+
+
+def test_two_pois_at_different_heights_turn_back():
+    problem = two_pois()
+    result = plan(problem)
+    check_guarantees(problem, result)
+    assert set(result.order) == {"a", "b"}
+
+
+@pytest.mark.parametrize(
+    "radii, vehicle",
+    [
+        ((150.0, 80.0), dict()),  # huge radii
+        ((10.0, 10.0), dict(a_max=200.0)),  # a_max >> v^2 / r
+        ((10.0, 10.0), dict(a_max=3.0)),  # a_max << v^2 / r: cannot turn inside the disc
+        ((0.5, 10.0), dict()),  # tiny radius at full speed
+    ],
+)
+def test_odd_problems_plan_or_fail_clearly(radii, vehicle):
+    base = two_pois(**vehicle)
+    pois = tuple(
+        Poi(p.id, (p.position[0] * 4, p.position[1] * 4, p.position[2]), r, p.process_noise,
+            p.measurement_noise)
+        for p, r in zip(base.pois, radii, strict=True)
+    )
+    problem = Problem(pois, base.vehicle, 1.0)
+    try:
+        result = plan(problem)
+    except InfeasibleRegion as error:
+        assert error.poi_id in ("a", "b")
+        assert "infeasible" in str(error)
+    else:
+        check_guarantees(problem, result)
+
+
+def test_infeasible_region_names_the_poi():
+    problem = two_pois(a_max=1.0)
+    with pytest.raises(PlanningError, match="'a'|'b'"):
+        plan(problem)
