@@ -93,3 +93,43 @@ def test_bound_bad_input(args, message):
 def test_example_problem_validates():
     example = Path(__file__).parent.parent / "config" / "scenarios" / "paper_80.yaml"
     assert ftop("validate", str(example)).returncode == 0
+
+
+def test_plan_writes_json_samples_and_plot(tmp_path):
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "8", "--seed", "2", "--size", "150", "-o",
+                str(problem)).returncode == 0
+    out, csv, png = tmp_path / "plan.json", tmp_path / "samples.csv", tmp_path / "plan.png"
+    result = ftop("plan", str(problem), "-o", str(out), "--samples", str(csv), "--dt", "0.05",
+                  "--plot", str(png))
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    for key in ("loop_time", "max_variance", "order", "pois", "trajectory", "stats"):
+        assert key in data
+    assert len(data["order"]) == 8 and len(data["pois"]) == 8
+    for poi in data["pois"]:
+        assert set(poi) >= {"id", "observations", "peak_variance", "dwell"}
+        assert poi["observations"] >= 1 and len(poi["dwell"]) == 2
+    assert data["max_variance"] == pytest.approx(max(p["peak_variance"] for p in data["pois"]))
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "t,x,y,z,vx,vy,vz,ax,ay,az"
+    rows = [list(map(float, line.split(","))) for line in lines[1:]]
+    assert rows[0][0] == 0.0 and rows[-1][0] == pytest.approx(data["loop_time"])
+    assert len(rows) == round(data["loop_time"] / 0.05) + 1
+    assert rows[0][1:4] == pytest.approx(rows[-1][1:4], abs=1e-6)  # periodic
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plan_reports_an_infeasible_region(tmp_path):
+    problem = tmp_path / "problem.yaml"
+    problem.write_text(
+        "sampling: {rate_hz: 1.0}\nvehicle: {v_max: 16.0, a_max: 1.0, altitude: 20.0}\n"
+        "pois:\n"
+        "  - {id: a, position: [0, 0, 20], radius: 10, process_noise: 0.5, measurement_noise: 40}\n"
+        "  - {id: b, position: [90, 0, 20], radius: 10, process_noise: 0.5, measurement_noise: 40}\n"
+    )
+    result = ftop("plan", str(problem), "-o", str(tmp_path / "plan.json"))
+    assert result.returncode != 0
+    assert "POI 'a'" in result.stderr or "POI 'b'" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "plan.json").exists()
