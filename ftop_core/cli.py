@@ -155,12 +155,19 @@ def _cmd_bound(args: argparse.Namespace) -> int:
 PLAN_METHODS = ("ftop", "constant", "linear", "gka2019")
 
 
-def _plan_for(problem: Problem, method: str, observations: str = "exact"):  # noqa: ANN202
+def _plan_for(  # noqa: ANN202
+    problem: Problem, method: str, observations: str = "exact",
+    cruise_fractions: tuple[float, ...] = (1.0,),
+):
     """Plan with f-TOP or one of the baselines (all return the same Plan type)."""
     if method == "ftop":
         from .plan import PlanOptions, plan
 
-        return plan(problem, PlanOptions(observations=observations))
+        try:
+            options = PlanOptions(observations=observations, cruise_fractions=cruise_fractions)
+        except ValueError as error:
+            raise CommandError(str(error)) from error
+        return plan(problem, options)
     from .baselines import plan_baseline
 
     return plan_baseline(problem, method)
@@ -191,7 +198,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.dt) and args.dt > 0):
         raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
     problem = load_problem(args.problem)
-    result = _plan_for(problem, args.method, args.observations)
+    result = _plan_for(problem, args.method, args.observations, tuple(args.cruise_fractions))
     save_plan(result, args.output)
     message = (
         f"{args.output}: {args.method}, {len(problem.pois)} POIs, loop {result.loop_time:g} s, "
@@ -269,6 +276,10 @@ def build_parser() -> argparse.ArgumentParser:
                          help="planner (default ftop)")
     planner.add_argument("--observations", choices=("exact", "gka"), default="exact",
                          help="f-TOP observation counts: exact optimum (default) or greedy GKA")
+    planner.add_argument(
+        "--cruise-fractions", type=_float_list, default=[1.0],
+        help="f-TOP link speeds to try, as fractions of v_max (e.g. 1,0.9,0.8); the best wins",
+    )
     planner.add_argument("--samples", help="CSV of one loop: t,x,y,z,vx,vy,vz,ax,ay,az")
     planner.add_argument("--dt", type=float, default=0.01, help="CSV sample step, s")
     planner.add_argument("--plot", help="PNG figure of the plan")

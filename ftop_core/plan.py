@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,7 +35,6 @@ from .observability import region_intervals, worst_phase_bound
 from .planfile import Plan
 from .problem import Problem
 from .region import (
-    InfeasibleRegion,
     Limits,
     Region,
     RegionSolution,
@@ -60,6 +59,11 @@ class PlanOptions:
         tour_seed: seed of the tour heuristic.
         knot_spacing: target knot spacing of the region B-splines, s.
         dwell_tolerance: relative precision of the shortest-dwell search.
+        cruise_fractions: link (cruise) speeds to try, as fractions of v_max; the plan with
+            the lowest bound wins. The paper flies links at v_max only (``(1.0,)``, the
+            default); with e.g. ``(1.0, 0.9, 0.8)`` a higher v_max can never give a worse plan
+            than a lower one on the same list, because entering regions slower can shorten
+            the dwell more than it lengthens the links.
     """
 
     observations: str = "exact"
@@ -67,6 +71,7 @@ class PlanOptions:
     tour_seed: int = 0
     knot_spacing: float = 0.1
     dwell_tolerance: float = 0.005
+    cruise_fractions: tuple[float, ...] = (1.0,)
 
     def __post_init__(self) -> None:
         if self.observations not in ("exact", "gka"):
@@ -75,14 +80,24 @@ class PlanOptions:
             raise ValueError("max_outer_iterations must be >= 1")
         if not self.knot_spacing > 0 or not 0 < self.dwell_tolerance < 1:
             raise ValueError("knot_spacing must be > 0 and 0 < dwell_tolerance < 1")
+        if not self.cruise_fractions or not all(0 < f <= 1 for f in self.cruise_fractions):
+            raise ValueError("cruise_fractions must be a non-empty list of values in (0, 1]")
 
 
-def tour_regions(problem: Problem, seed: int = 0) -> tuple[TourGeometry, list[Region]]:
-    """Visit order, entry/exit geometry and the region boundary states (visit order)."""
+def tour_regions(
+    problem: Problem, seed: int = 0, speed: float | None = None
+) -> tuple[TourGeometry, list[Region]]:
+    """Visit order, entry/exit geometry and the region boundary states (visit order).
+
+    ``speed`` is the cruise speed on the links (m/s, default v_max).
+    """
     order = visit_order(problem.centres_xy, seed=seed)
     geometry = tour_geometry(problem.centres_xy, problem.radii, order)
-    speed = problem.vehicle.v_max
-    regions = [
+    return geometry, _regions(problem, geometry, speed or problem.vehicle.v_max)
+
+
+def _regions(problem: Problem, geometry: TourGeometry, speed: float) -> list[Region]:
+    return [
         Region(
             poi_id=problem.pois[int(index)].id,
             centre=geometry.centres[k],
@@ -94,7 +109,6 @@ def tour_regions(problem: Problem, seed: int = 0) -> tuple[TourGeometry, list[Re
         )
         for k, index in enumerate(geometry.order)
     ]
-    return geometry, regions
 
 
 class _RegionSolver:
@@ -174,10 +188,9 @@ def _snap_loop(
 
 def _build_trajectory(
     problem: Problem, geometry: TourGeometry, regions: list[Region],
-    solutions: list[RegionSolution], period: float,
+    solutions: list[RegionSolution], period: float, speed: float,
 ) -> Trajectory:
     altitude = problem.vehicle.altitude
-    speed = problem.vehicle.v_max
     segments: list[LineSegment | SplineSegment] = []
     dwell: dict[str, tuple[float, float]] = {}
     clock = 0.0
@@ -206,17 +219,46 @@ def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
     """
     options = options or PlanOptions()
     started = time.perf_counter()
+    order = visit_order(problem.centres_xy, seed=options.tour_seed)
+    geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+    tour_time = time.perf_counter() - started
+    best: Plan | None = None
+    failure: PlanningError | None = None
+    tried = []
+    for fraction in options.cruise_fractions:
+        speed = fraction * problem.vehicle.v_max
+        try:
+            candidate = _plan_at_speed(problem, options, geometry, speed)
+        except PlanningError as error:
+            failure = failure or error
+            tried.append({"cruise_speed": speed, "error": str(error)})
+            continue
+        tried.append({"cruise_speed": speed, "max_variance": candidate.max_variance,
+                      "loop_time": candidate.loop_time})
+        if best is None or candidate.max_variance < best.max_variance:
+            best = candidate
+    if best is None:
+        assert failure is not None
+        raise failure
+    stats = dict(best.stats)
+    stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
+                 cruise_candidates=tried)
+    return replace(best, stats=stats)
+
+
+def _plan_at_speed(
+    problem: Problem, options: PlanOptions, geometry: TourGeometry, speed: float
+) -> Plan:
+    """One f-TOP plan with links flown at ``speed`` (m/s) and regions entered at that speed."""
+    started = time.perf_counter()
     vehicle = problem.vehicle
     rate = problem.sampling_rate
     limits = Limits(vehicle.v_max, vehicle.a_max, vehicle.j_max)
-
-    t0 = time.perf_counter()
-    geometry, regions = tour_regions(problem, seed=options.tour_seed)
-    tour_time = time.perf_counter() - t0
+    regions = _regions(problem, geometry, speed)
     order = geometry.order
     w = problem.process_noise[order]
     v = problem.measurement_noise[order]
-    travel = float(geometry.link_length.sum()) / vehicle.v_max
+    travel = float(geometry.link_length.sum()) / speed
 
     solver = _RegionSolver(regions, limits, rate, options)
     gka_time = 0.0
@@ -226,26 +268,23 @@ def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
     d = result.observations
     history: list[dict] = [{"observations": int(d.sum()), "bound": result.max_variance}]
     converged = False
-    try:
-        for _ in range(options.max_outer_iterations):
-            solutions = [solver.dwell(k, int(d[k])) for k in range(len(regions))]
-            dwell = np.array([s.duration for s in solutions])
-            t0 = time.perf_counter()
-            result = _observations(GkaInput(w, v, rate, travel, dwell), options)
-            gka_time += time.perf_counter() - t0
-            history.append({"observations": int(result.observations.sum()),
-                            "bound": result.max_variance,
-                            "loop_time": result.loop_time})
-            if np.array_equal(result.observations, d):
-                converged = True
-                break
-            d = result.observations
+    for _ in range(options.max_outer_iterations):
         solutions = [solver.dwell(k, int(d[k])) for k in range(len(regions))]
-        solutions, samples, snap = _snap_loop(solver, solutions, travel, rate)
-    except InfeasibleRegion:
-        raise
+        dwell = np.array([s.duration for s in solutions])
+        t0 = time.perf_counter()
+        result = _observations(GkaInput(w, v, rate, travel, dwell), options)
+        gka_time += time.perf_counter() - t0
+        history.append({"observations": int(result.observations.sum()),
+                        "bound": result.max_variance,
+                        "loop_time": result.loop_time})
+        if np.array_equal(result.observations, d):
+            converged = True
+            break
+        d = result.observations
+    solutions = [solver.dwell(k, int(d[k])) for k in range(len(regions))]
+    solutions, samples, snap = _snap_loop(solver, solutions, travel, rate)
     period = samples / rate
-    trajectory = _build_trajectory(problem, geometry, regions, solutions, period)
+    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speed)
 
     t0 = time.perf_counter()
     intervals = region_intervals(trajectory, geometry.centres, geometry.radii)
@@ -261,7 +300,7 @@ def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
     region_times = [s.duration for s in solutions]
     stats = {
         "planning_time_s": time.perf_counter() - started,
-        "tour_time_s": tour_time,
+        "cruise_speed": speed,
         "tour_length_m": float(geometry.link_length.sum() + 2 * geometry.radii.sum()),
         "travel_time_s": travel,
         "observation_method": options.observations,

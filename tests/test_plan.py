@@ -185,3 +185,18 @@ def test_infeasible_region_names_the_poi():
     problem = two_pois(a_max=1.0)
     with pytest.raises(PlanningError, match="'a'|'b'"):
         plan(problem)
+
+
+def test_cruise_search_makes_a_higher_speed_limit_no_worse():
+    base = paper_scenario(12, seed=5, size=160.0)
+    slow = Problem(base.pois, Vehicle(12.0, 17.3, 20.0), 1.0)
+    fast = Problem(base.pois, Vehicle(20.0, 17.3, 20.0), 1.0)
+    reference = plan(slow)
+    searched = plan(fast, PlanOptions(cruise_fractions=(1.0, 0.8, 0.6)))
+    # 0.6 * 20 m/s = 12 m/s: the same links as the slow plan, with more room in the regions
+    assert searched.max_variance <= reference.max_variance * 1.01
+    assert searched.stats["cruise_speed"] in (20.0, 16.0, 12.0)
+    assert len(searched.stats["cruise_candidates"]) == 3
+    check_guarantees(fast, searched)
+    assert np.linalg.norm(searched.trajectory.sample(0.0).velocity) == pytest.approx(
+        searched.stats["cruise_speed"])
