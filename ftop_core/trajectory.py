@@ -61,6 +61,12 @@ class LineSegment:
             return np.repeat(self.velocity[None, :], t.shape[0], axis=0)
         return np.zeros((t.shape[0], 3))
 
+    def pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(start times (1,), power-basis coefficients (1, 4, 3)) in local time from the start."""
+        coefficients = np.zeros((1, 4, 3))
+        coefficients[0, 0], coefficients[0, 1] = self.start, self.velocity
+        return np.array([self.start_time]), coefficients
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
         return {
@@ -89,6 +95,21 @@ class SplineSegment:
         end = (self.control_points.shape[0] - 3) * self.knot_spacing
         t = np.clip(np.asarray(local_time, dtype=float), 0.0, end)
         return bspline.evaluate(self.control_points, self.knot_spacing, t, derivative)
+
+    def pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(start times (M,), power-basis coefficients (M, 4, 3)) of each knot interval.
+
+        On interval j, ``p(s) = sum_k coefficients[j, k] s^k`` with ``s`` the time since the
+        interval start: the uniform cubic basis ``[1, u, u^2, u^3] @ BASIS_MATRIX`` with
+        ``u = s / knot_spacing``.
+        """
+        points = self.control_points
+        intervals = points.shape[0] - 3
+        windows = np.stack([points[j : j + intervals] for j in range(4)], axis=1)  # (M, 4, 3)
+        in_u = np.einsum("kj,mjd->mkd", bspline.BASIS_MATRIX, windows)
+        scale = self.knot_spacing ** -np.arange(4.0)
+        starts = self.start_time + self.knot_spacing * np.arange(intervals)
+        return starts, in_u * scale[None, :, None]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly form."""
@@ -151,6 +172,9 @@ class Trajectory:
         object.__setattr__(
             self, "_starts", np.array([s.start_time for s in self.segments], dtype=float)
         )
+        tables = [segment.pieces() for segment in self.segments if segment.duration > 0]
+        object.__setattr__(self, "_piece_starts", np.concatenate([t[0] for t in tables]))
+        object.__setattr__(self, "_piece_coefficients", np.concatenate([t[1] for t in tables]))
 
     def segment_index(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(segment index, time within segment) of each time (wrapped into the loop)."""
@@ -159,31 +183,31 @@ class Trajectory:
         index = np.clip(index, 0, len(self.segments) - 1)
         return index, phase - self._starts[index]  # type: ignore[attr-defined]
 
+    def _pieces_at(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        phase = np.mod(times, self.period)
+        starts = self._piece_starts  # type: ignore[attr-defined]
+        index = np.clip(np.searchsorted(starts, phase, side="right") - 1, 0, starts.size - 1)
+        local = phase - starts[index]
+        return times, local[:, None], self._piece_coefficients[index]  # type: ignore[attr-defined]
+
     def position(self, t: np.ndarray | float) -> np.ndarray:
         """Positions (n, 3) at times ``t`` (any real, periodic); cheaper than :meth:`sample`."""
-        times = np.atleast_1d(np.asarray(t, dtype=float))
-        index, local = self.segment_index(times)
-        out = np.zeros((times.size, 3))
-        order = np.argsort(index, kind="stable")
-        bounds = np.searchsorted(index[order], np.arange(len(self.segments) + 1))
-        for number in range(len(self.segments)):
-            lo, hi = bounds[number], bounds[number + 1]
-            if hi > lo:
-                chosen = order[lo:hi]
-                out[chosen] = self.segments[number].evaluate(local[chosen], 0)
-        return out
+        _, s, c = self._pieces_at(t)
+        return c[:, 0] + s * (c[:, 1] + s * (c[:, 2] + s * c[:, 3]))
 
     def sample(self, t: np.ndarray | float) -> TrajectorySample:
-        """Position, velocity, acceleration and jerk at times ``t`` (any real, periodic)."""
-        times = np.atleast_1d(np.asarray(t, dtype=float))
-        index, local = self.segment_index(times)
-        out = [np.zeros((times.size, 3)) for _ in range(4)]
-        for segment_number in np.unique(index):
-            mask = index == segment_number
-            segment = self.segments[int(segment_number)]
-            for derivative in range(4):
-                out[derivative][mask] = segment.evaluate(local[mask], derivative)
-        return TrajectorySample(times, *out)
+        """Position, velocity, acceleration and jerk at times ``t`` (any real, periodic).
+
+        Vectorised over ``t``: every segment is stored as power-basis cubic pieces (one per knot
+        interval), so sampling is a search and a Horner evaluation, with no loop over segments.
+        """
+        times, s, c = self._pieces_at(t)
+        position = c[:, 0] + s * (c[:, 1] + s * (c[:, 2] + s * c[:, 3]))
+        velocity = c[:, 1] + s * (2.0 * c[:, 2] + 3.0 * s * c[:, 3])
+        acceleration = 2.0 * c[:, 2] + 6.0 * s * c[:, 3]
+        jerk = 6.0 * c[:, 3]
+        return TrajectorySample(times, position, velocity, acceleration, jerk)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dictionary (inverse: :meth:`from_dict`)."""

@@ -81,3 +81,23 @@ def test_corrupt_or_foreign_plan_files(tmp_path):
     other.write_text(json.dumps({"hello": 1}))
     with pytest.raises(PlanFormatError, match="not an ftop plan"):
         load_plan(other)
+
+
+def test_vectorised_sampler_matches_per_segment_b_spline_evaluation():
+    from ftop_core.bspline import evaluate
+
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(12, 3)) * 5
+    spline = SplineSegment(0.0, 9 * 0.3, 0.3, points)
+    end = spline.evaluate(np.array([spline.duration]), 0)[0]
+    velocity = spline.evaluate(np.array([spline.duration]), 1)[0]
+    line = LineSegment(spline.duration, 1.5, end, velocity)
+    loop = Trajectory(period=spline.duration + 1.5, segments=(spline, line))
+    t = rng.uniform(0, spline.duration, 500)
+    sample = loop.sample(t)
+    for derivative, name in enumerate(("position", "velocity", "acceleration", "jerk")):
+        np.testing.assert_allclose(getattr(sample, name), evaluate(points, 0.3, t, derivative),
+                                   rtol=1e-10, atol=1e-9)
+    later = loop.sample(spline.duration + np.array([0.0, 0.7, 1.4]))
+    np.testing.assert_allclose(later.position, end + np.outer([0.0, 0.7, 1.4], velocity),
+                               atol=1e-9)
