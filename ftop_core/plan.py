@@ -24,6 +24,10 @@ The loop starts (t = 0) at the entry point of the first region of the visit orde
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
+import sys
+import threading
 import time
 from dataclasses import dataclass, replace
 
@@ -35,6 +39,7 @@ from .observability import region_intervals, worst_phase_bound
 from .planfile import Plan
 from .problem import Problem
 from .region import (
+    DwellResult,
     Limits,
     Region,
     RegionSolution,
@@ -64,6 +69,8 @@ class PlanOptions:
             default); with e.g. ``(1.0, 0.9, 0.8)`` a higher v_max can never give a worse plan
             than a lower one on the same list, because entering regions slower can shorten
             the dwell more than it lengthens the links.
+        workers: processes for the region searches. None (default): all cores, but only when
+            the calling process has a single thread (fork is then safe); 1: in this process.
     """
 
     observations: str = "exact"
@@ -72,6 +79,7 @@ class PlanOptions:
     knot_spacing: float = 0.1
     dwell_tolerance: float = 0.005
     cruise_fractions: tuple[float, ...] = (1.0,)
+    workers: int | None = None
 
     def __post_init__(self) -> None:
         if self.observations not in ("exact", "gka"):
@@ -80,6 +88,8 @@ class PlanOptions:
             raise ValueError("max_outer_iterations must be >= 1")
         if not self.knot_spacing > 0 or not 0 < self.dwell_tolerance < 1:
             raise ValueError("knot_spacing must be > 0 and 0 < dwell_tolerance < 1")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError("workers must be >= 1 or None")
         if not self.cruise_fractions or not all(0 < f <= 1 for f in self.cruise_fractions):
             raise ValueError("cruise_fractions must be a non-empty list of values in (0, 1]")
 
@@ -128,21 +138,43 @@ class _RegionSolver:
         natural = 2 * region.radius / v + 2 * v / a + duration_lower_bound(region, self.limits)
         return max(30.0, 6.0 * natural)
 
-    def dwell(self, k: int, observations: int) -> RegionSolution:
-        key = (k, int(observations))
-        if key not in self.cache:
-            region = self.regions[k]
-            start = time.perf_counter()
-            result = shortest_feasible_dwell(
-                region, self.limits, t_min=observations / self.rate,
-                rel_tol=self.options.dwell_tolerance, t_max=self.t_max(region),
-                knot_spacing=self.options.knot_spacing,
-            )
-            self.search_time += time.perf_counter() - start
-            self.solves += result.n_solves
-            self.solver_time += result.solver_time_s
-            self.cache[key] = result.solution
-        return self.cache[key]
+    def _search(self, key: tuple[int, int]) -> DwellResult:
+        region = self.regions[key[0]]
+        return shortest_feasible_dwell(
+            region, self.limits, t_min=key[1] / self.rate,
+            rel_tol=self.options.dwell_tolerance, t_max=self.t_max(region),
+            knot_spacing=self.options.knot_spacing,
+        )
+
+    def _store(self, key: tuple[int, int], result: DwellResult) -> None:
+        self.solves += result.n_solves
+        self.solver_time += result.solver_time_s
+        self.cache[key] = result.solution
+
+    def dwells(self, observations: np.ndarray) -> list[RegionSolution]:
+        """Shortest feasible dwell of every region for ``observations`` (visit order)."""
+        keys = [(k, int(d)) for k, d in enumerate(observations)]
+        missing = [key for key in dict.fromkeys(keys) if key not in self.cache]
+        start = time.perf_counter()
+        workers = _worker_count(self.options.workers, len(missing))
+        if workers > 1:
+            global _ACTIVE_SOLVER
+            _ACTIVE_SOLVER = self
+            try:
+                with multiprocessing.get_context("fork").Pool(workers) as pool:
+                    outcomes = pool.map(_search_in_worker, missing,
+                                        chunksize=max(1, len(missing) // (4 * workers)))
+            finally:
+                _ACTIVE_SOLVER = None
+            for key, (result, error) in zip(missing, outcomes, strict=True):
+                if error is not None:
+                    raise error
+                self._store(key, result)
+        else:
+            for key in missing:
+                self._store(key, self._search(key))
+        self.search_time += time.perf_counter() - start
+        return [self.cache[key] for key in keys]
 
     def stretched(self, k: int, duration: float) -> RegionSolution:
         start = time.perf_counter()
@@ -152,6 +184,26 @@ class _RegionSolver:
         self.solves += 1
         self.solver_time += solution.solve_time_s
         return solution
+
+
+_ACTIVE_SOLVER: _RegionSolver | None = None  # handed to forked workers
+
+
+def _search_in_worker(key: tuple[int, int]) -> tuple[DwellResult | None, Exception | None]:
+    assert _ACTIVE_SOLVER is not None
+    try:
+        return _ACTIVE_SOLVER._search(key), None
+    except PlanningError as error:
+        return None, error
+
+
+def _worker_count(requested: int | None, tasks: int) -> int:
+    """Processes to use: fork only from a single-threaded process (no locks held elsewhere)."""
+    if requested is not None:
+        return max(1, min(requested, tasks))
+    if tasks < 16 or threading.active_count() > 1 or sys.platform != "linux":
+        return 1
+    return max(1, min(os.cpu_count() or 1, 4, tasks // 8))
 
 
 def _observations(data: GkaInput, options: PlanOptions) -> GkaResult:
@@ -269,7 +321,7 @@ def _plan_at_speed(
     history: list[dict] = [{"observations": int(d.sum()), "bound": result.max_variance}]
     converged = False
     for _ in range(options.max_outer_iterations):
-        solutions = [solver.dwell(k, int(d[k])) for k in range(len(regions))]
+        solutions = solver.dwells(d)
         dwell = np.array([s.duration for s in solutions])
         t0 = time.perf_counter()
         result = _observations(GkaInput(w, v, rate, travel, dwell), options)
@@ -281,7 +333,7 @@ def _plan_at_speed(
             converged = True
             break
         d = result.observations
-    solutions = [solver.dwell(k, int(d[k])) for k in range(len(regions))]
+    solutions = solver.dwells(d)
     solutions, samples, snap = _snap_loop(solver, solutions, travel, rate)
     period = samples / rate
     trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speed)

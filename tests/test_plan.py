@@ -200,3 +200,14 @@ def test_cruise_search_makes_a_higher_speed_limit_no_worse():
     check_guarantees(fast, searched)
     assert np.linalg.norm(searched.trajectory.sample(0.0).velocity) == pytest.approx(
         searched.stats["cruise_speed"])
+
+
+def test_parallel_region_search_gives_the_same_plan():
+    problem = paper_scenario(24, seed=9, size=260.0)
+    serial = plan(problem, PlanOptions(workers=1))
+    parallel = plan(problem, PlanOptions(workers=2))
+    assert parallel.loop_time == serial.loop_time
+    np.testing.assert_array_equal(parallel.observations, serial.observations)
+    t = np.linspace(0, serial.loop_time, 3001)
+    np.testing.assert_array_equal(parallel.trajectory.sample(t).position,
+                                  serial.trajectory.sample(t).position)
