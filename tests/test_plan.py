@@ -209,5 +209,6 @@ def test_parallel_region_search_gives_the_same_plan():
     assert parallel.loop_time == serial.loop_time
     np.testing.assert_array_equal(parallel.observations, serial.observations)
     t = np.linspace(0, serial.loop_time, 3001)
-    np.testing.assert_array_equal(parallel.trajectory.sample(t).position,
-                                  serial.trajectory.sample(t).position)
+    # the same SOCPs; only round-off differs (the reused solver workspace is not bit-identical)
+    np.testing.assert_allclose(parallel.trajectory.sample(t).position,
+                               serial.trajectory.sample(t).position, atol=1e-6)
