@@ -9,6 +9,7 @@ PACKAGE_NAME = "ftop_ros"
 # Console scripts. Nodes are added here as `name = ftop_ros.module:main`.
 CONSOLE_SCRIPTS = [
     "ftop = ftop_core.cli:main",
+    "planner_node = ftop_ros.planner_node:main",
 ]
 
 setup(

@@ -13,16 +13,20 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 
 # One line per interface file: adding a message is adding its path here.
 set(ftop_msgs_interfaces
   "msg/PointOfInterest.msg"
   "msg/PoiArray.msg"
+  "msg/TrajectorySegment.msg"
+  "msg/Trajectory.msg"
+  "msg/PlannerStatus.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   ${ftop_msgs_interfaces}
-  DEPENDENCIES std_msgs geometry_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -144,6 +144,20 @@ class PythonChild:
         """A child running `python -c code`."""
         return cls(["-c", code], **kwargs)
 
+    @classmethod
+    def from_command(cls, command: Iterable[str], **kwargs: Any) -> PythonChild:
+        """A child running an executable directly, with the same environment handling.
+
+        For example an installed console script, started as `ros2 run` starts it.
+        """
+        child = cls([], **kwargs)
+        child.args = [str(part) for part in command]
+        return child
+
+    def alive(self) -> bool:
+        """True while the process runs."""
+        return self.process is not None and self.process.poll() is None
+
     def start(self) -> PythonChild:
         """Start the process and its output reader thread."""
         self.process = subprocess.Popen(

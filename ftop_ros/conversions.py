@@ -1,0 +1,346 @@
+"""Conversions between ftop_core types and ROS messages (pure functions, no node, no clock).
+
+Times in these functions are integer nanoseconds of the ROS clock (what
+``rclpy.time.Time.nanoseconds`` gives); messages carry them as ``builtin_interfaces/Time``.
+Positions are metres in the frame named by the caller (ENU, ``map`` by default).
+
+Round trips are exact: every number of the trajectory travels as float64, so a trajectory
+rebuilt by :func:`trajectory_from_msg` samples bit-for-bit like the one that was sent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from ftop_msgs.msg import PoiArray, PointOfInterest, TrajectorySegment
+from ftop_msgs.msg import Trajectory as TrajectoryMsg
+from geometry_msgs.msg import Point, PoseStamped, Vector3
+from nav_msgs.msg import Path
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ftop_core.planfile import Plan
+from ftop_core.problem import Problem, ProblemError, Vehicle, problem_from_dict
+from ftop_core.trajectory import (
+    TRAJECTORY_FORMAT_VERSION,
+    LineSegment,
+    Segment,
+    SplineSegment,
+    Trajectory,
+    TrajectoryFormatError,
+)
+from ftop_core.transition import PrefixedTrajectory
+
+__all__ = [
+    "markers_from_plan",
+    "ns_to_time",
+    "path_from_trajectory",
+    "poi_array_from_problem",
+    "problem_from_poi_array",
+    "segment_from_msg",
+    "segment_to_msg",
+    "time_to_ns",
+    "trajectory_from_msg",
+    "trajectory_to_msg",
+]
+
+_NS_PER_S = 1_000_000_000
+
+
+def ns_to_time(nanoseconds: int) -> Time:
+    """builtin_interfaces/Time of a non-negative time in integer nanoseconds."""
+    nanoseconds = int(nanoseconds)
+    if nanoseconds < 0:
+        raise ValueError(f"a ROS time cannot be negative, got {nanoseconds} ns")
+    return Time(sec=nanoseconds // _NS_PER_S, nanosec=nanoseconds % _NS_PER_S)
+
+
+def time_to_ns(stamp: Time) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time."""
+    return int(stamp.sec) * _NS_PER_S + int(stamp.nanosec)
+
+
+def _point(values: Sequence[float]) -> Point:
+    return Point(x=float(values[0]), y=float(values[1]), z=float(values[2]))
+
+
+def _xyz(value: Point | Vector3) -> list[float]:
+    return [float(value.x), float(value.y), float(value.z)]
+
+
+# ----------------------------------------------------------------------------------- trajectory
+
+
+def segment_to_msg(segment: Segment) -> TrajectorySegment:
+    """ftop_msgs/TrajectorySegment of a line or B-spline segment (exact)."""
+    message = TrajectorySegment(
+        start_time=float(segment.start_time), duration=float(segment.duration)
+    )
+    if isinstance(segment, LineSegment):
+        message.type = TrajectorySegment.TYPE_LINE
+        message.start = _point(segment.start)
+        message.velocity = Vector3(
+            x=float(segment.velocity[0]), y=float(segment.velocity[1]),
+            z=float(segment.velocity[2]),
+        )
+    elif isinstance(segment, SplineSegment):
+        message.type = TrajectorySegment.TYPE_BSPLINE
+        message.knot_spacing = float(segment.knot_spacing)
+        message.control_points = [_point(row) for row in segment.control_points]
+        message.poi_id = segment.poi_id or ""
+    else:  # pragma: no cover - Segment is a closed union
+        raise TypeError(f"unknown segment type {type(segment).__name__}")
+    return message
+
+
+def _segment_dict(message: TrajectorySegment) -> dict:
+    if message.type == TrajectorySegment.TYPE_LINE:
+        return {
+            "type": LineSegment.kind,
+            "start_time": message.start_time,
+            "duration": message.duration,
+            "start": _xyz(message.start),
+            "velocity": _xyz(message.velocity),
+        }
+    if message.type == TrajectorySegment.TYPE_BSPLINE:
+        data = {
+            "type": SplineSegment.kind,
+            "start_time": message.start_time,
+            "duration": message.duration,
+            "knot_spacing": message.knot_spacing,
+            "control_points": [_xyz(point) for point in message.control_points],
+        }
+        if message.poi_id:
+            data["poi_id"] = message.poi_id
+        return data
+    raise TrajectoryFormatError(f"trajectory segment: unknown type {message.type}")
+
+
+def segment_from_msg(message: TrajectorySegment) -> Segment:
+    """Line or B-spline segment of a message; raises TrajectoryFormatError if malformed."""
+    if not (math.isfinite(message.duration) and message.duration > 0):
+        raise TrajectoryFormatError("trajectory segment: duration must be finite and > 0 s")
+    single = {
+        "version": TRAJECTORY_FORMAT_VERSION,
+        "period": float(message.duration),
+        "segments": [dict(_segment_dict(message), start_time=0.0)],
+    }
+    segment = Trajectory.from_dict(single).segments[0]
+    return dataclasses.replace(segment, start_time=float(message.start_time))
+
+
+def _part_from_msgs(
+    messages: Sequence[TrajectorySegment], duration: float, what: str
+) -> Trajectory:
+    """Validated contiguous segments (as a Trajectory over [0, duration))."""
+    data = {
+        "version": TRAJECTORY_FORMAT_VERSION,
+        "period": float(duration),
+        "segments": [_segment_dict(message) for message in messages],
+    }
+    try:
+        return Trajectory.from_dict(data)
+    except (TrajectoryFormatError, ValueError) as error:
+        raise TrajectoryFormatError(f"{what}: {error}") from error
+
+
+def trajectory_to_msg(
+    trajectory: PrefixedTrajectory,
+    plan: Plan,
+    *,
+    trajectory_id: int,
+    start_ns: int,
+    stamp_ns: int,
+    frame_id: str = "map",
+) -> TrajectoryMsg:
+    """ftop_msgs/Trajectory of a (prefixed) trajectory and the plan its loop comes from.
+
+    Args:
+        trajectory: transition prefix (possibly empty) and loop.
+        plan: the optimiser's result (visit order, observations, bound, limits).
+        trajectory_id: identifier of this trajectory.
+        start_ns: ROS time (ns) of tau = 0, the start of the prefix (the switch time).
+        stamp_ns: ROS time (ns) of publication.
+        frame_id: frame of every position.
+    """
+    message = TrajectoryMsg()
+    message.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
+    message.trajectory_id = int(trajectory_id)
+    message.start_stamp = ns_to_time(start_ns)
+    message.transition_duration = float(trajectory.transition_duration)
+    message.transition = [segment_to_msg(s) for s in trajectory.transition]
+    message.period = float(trajectory.loop.period)
+    message.segments = [segment_to_msg(s) for s in trajectory.loop.segments]
+    message.visit_order = list(plan.order)
+    message.poi_ids = list(plan.poi_ids)
+    message.observations = [int(d) for d in plan.observations]
+    message.peak_variance = [float(p) for p in plan.peak_variance]
+    message.max_variance = float(plan.max_variance)
+    message.v_max = float(plan.v_max)
+    message.a_max = float(plan.a_max or 0.0)
+    message.j_max = float(plan.j_max or 0.0)
+    message.sampling_rate = float(plan.sampling_rate)
+    return message
+
+
+def trajectory_from_msg(message: TrajectoryMsg) -> PrefixedTrajectory:
+    """The trajectory of a message; raises TrajectoryFormatError if it is malformed.
+
+    Dwell windows of the loop are rebuilt from the B-spline segments that name a POI.
+    """
+    loop = _part_from_msgs(message.segments, message.period, "trajectory loop")
+    dwell = {
+        s.poi_id: (s.start_time, s.start_time + s.duration)
+        for s in loop.segments
+        if isinstance(s, SplineSegment) and s.poi_id
+    }
+    loop = Trajectory(period=loop.period, segments=loop.segments, dwell=dwell)
+    transition: tuple[Segment, ...] = ()
+    if message.transition:
+        prefix = _part_from_msgs(
+            message.transition, message.transition_duration, "trajectory transition"
+        )
+        transition = prefix.segments
+    elif message.transition_duration != 0.0:
+        raise TrajectoryFormatError("trajectory: transition_duration > 0 without segments")
+    return PrefixedTrajectory(loop=loop, transition=transition)
+
+
+# ------------------------------------------------------------------------------------- problem
+
+
+def problem_from_poi_array(
+    message: PoiArray, vehicle: Vehicle, sampling_rate: float, *, frame_id: str = "map"
+) -> Problem:
+    """Validated Problem of a PoiArray with the given vehicle and sampling rate.
+
+    Validation is :func:`ftop_core.problem.problem_from_dict`'s (finite numbers, positive
+    radii and noise, unique ids, non-overlapping regions, at least two POIs). The array's frame
+    must be ``frame_id`` (an empty frame_id is taken to mean it).
+
+    Raises:
+        ProblemError: naming the offending POI and field.
+    """
+    if message.header.frame_id not in ("", frame_id):
+        raise ProblemError(
+            f"pois: frame_id '{message.header.frame_id}' is not the planning frame '{frame_id}'"
+        )
+    vehicle_data = {"v_max": vehicle.v_max, "a_max": vehicle.a_max, "altitude": vehicle.altitude}
+    if vehicle.j_max is not None:
+        vehicle_data["j_max"] = vehicle.j_max
+    return problem_from_dict(
+        {
+            "sampling": {"rate_hz": sampling_rate},
+            "vehicle": vehicle_data,
+            "pois": [
+                {
+                    "id": poi.id,
+                    "position": _xyz(poi.position),
+                    "radius": poi.radius,
+                    "process_noise": poi.process_noise,
+                    "measurement_noise": poi.measurement_noise,
+                }
+                for poi in message.pois
+            ],
+        }
+    )
+
+
+def poi_array_from_problem(
+    problem: Problem, *, frame_id: str = "map", stamp_ns: int = 0
+) -> PoiArray:
+    """PoiArray of a problem's POIs (the vehicle and sampling sections do not travel)."""
+    return PoiArray(
+        header=Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id),
+        pois=[
+            PointOfInterest(
+                id=poi.id,
+                position=_point(poi.position),
+                radius=float(poi.radius),
+                process_noise=float(poi.process_noise),
+                measurement_noise=float(poi.measurement_noise),
+            )
+            for poi in problem.pois
+        ],
+    )
+
+
+# ------------------------------------------------------------------------------ visualisation
+
+
+def path_from_trajectory(
+    trajectory: PrefixedTrajectory,
+    *,
+    start_ns: int,
+    stamp_ns: int,
+    frame_id: str = "map",
+    spacing: float = 0.5,
+) -> Path:
+    """nav_msgs/Path sampled every ``spacing`` s over the transition and one loop.
+
+    Each pose is stamped with the ROS time at which the vehicle should be there (start + tau)
+    and oriented along the horizontal velocity (yaw).
+    """
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"path spacing must be > 0 s, got {spacing}")
+    total = trajectory.transition_duration + trajectory.period
+    count = max(2, int(math.ceil(total / spacing)) + 1)
+    taus = np.linspace(0.0, total, count)
+    sample = trajectory.sample(taus)
+    header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
+    path = Path(header=header)
+    poses = []
+    for tau, position, velocity in zip(taus, sample.position, sample.velocity, strict=True):
+        pose = PoseStamped()
+        pose.header = Header(stamp=ns_to_time(start_ns + int(round(tau * 1e9))), frame_id=frame_id)
+        pose.pose.position = _point(position)
+        yaw = math.atan2(velocity[1], velocity[0]) if np.hypot(*velocity[:2]) > 1e-9 else 0.0
+        pose.pose.orientation.z = math.sin(yaw / 2.0)
+        pose.pose.orientation.w = math.cos(yaw / 2.0)
+        poses.append(pose)
+    path.poses = poses
+    return path
+
+
+def _colour(fraction: float) -> ColorRGBA:
+    """Green (0) to red (1), opaque enough to see the path through the disc."""
+    fraction = min(max(float(fraction), 0.0), 1.0) if math.isfinite(fraction) else 1.0
+    return ColorRGBA(r=fraction, g=1.0 - fraction, b=0.0, a=0.6)
+
+
+def markers_from_plan(
+    problem: Problem, plan: Plan, *, stamp_ns: int, frame_id: str = "map"
+) -> MarkerArray:
+    """POI discs coloured by their predicted peak variance (green low, red = the worst bound).
+
+    Namespaces: ``poi_regions`` (flat cylinders of the observation radius at the POI's height)
+    and ``poi_labels`` (text: id, observations per loop d_i, peak variance). A DELETEALL marker
+    comes first, so that POIs of an older plan disappear.
+    """
+    header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    index = {poi_id: k for k, poi_id in enumerate(plan.poi_ids)}
+    worst = float(plan.max_variance)
+    for number, poi in enumerate(problem.pois):
+        k = index.get(poi.id)
+        peak = float(plan.peak_variance[k]) if k is not None else math.nan
+        observations = int(plan.observations[k]) if k is not None else 0
+        disc = Marker(header=header, ns="poi_regions", id=number, type=Marker.CYLINDER)
+        disc.action = Marker.ADD
+        disc.pose.position = _point(poi.position)
+        disc.pose.orientation.w = 1.0
+        disc.scale = Vector3(x=2.0 * poi.radius, y=2.0 * poi.radius, z=0.2)
+        disc.color = _colour(peak / worst if worst > 0 else 0.0)
+        label = Marker(header=header, ns="poi_labels", id=number, type=Marker.TEXT_VIEW_FACING)
+        label.action = Marker.ADD
+        label.pose.position = _point((poi.position[0], poi.position[1], poi.position[2] + 2.0))
+        label.pose.orientation.w = 1.0
+        label.scale.z = max(1.0, 0.3 * poi.radius)
+        label.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
+        label.text = f"{poi.id} d={observations} P={peak:.3g}"
+        markers.extend([disc, label])
+    return MarkerArray(markers=markers)

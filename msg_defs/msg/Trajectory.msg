@@ -1,0 +1,52 @@
+# A planned persistent-monitoring trajectory of the ftop planner: an optional transition
+# prefix, then a periodic loop, in exact piecewise form (see TrajectorySegment), so that it can be
+# evaluated without ftop_core.
+#
+# Timing contract (tau = now - start_stamp, on the tracker's ROS clock, so use_sim_time works):
+#   tau < 0:                        not active yet; keep flying the previous trajectory.
+#   0 <= tau < transition_duration: evaluate the transition segments at tau.
+#   tau >= transition_duration:     evaluate the loop segments at the loop time
+#                                   (tau - transition_duration) mod period.
+# A first trajectory has no transition (transition_duration = 0): loop time = tau mod period.
+# A replanned one starts at start_stamp (the switch time: at least the planner's
+# planning_budget_s after it was published) from the state of the previously published
+# trajectory at that instant: position, velocity and acceleration are continuous there, and
+# again where the transition joins the loop (at loop time 0). A tracker keeps flying the
+# previous trajectory until start_stamp and switches to the new one exactly then.
+
+# stamp: when the planner published this message; frame_id: frame of every position ("map").
+std_msgs/Header header
+
+# Identifier, increasing by one with each trajectory one planner_node run publishes (first: 1).
+uint64 trajectory_id
+
+# Time origin (tau = 0) of this trajectory, see the timing contract above.
+builtin_interfaces/Time start_stamp
+
+# Transition prefix: contiguous segments from tau = 0 to tau = transition_duration (empty if 0).
+float64 transition_duration
+TrajectorySegment[] transition
+
+# Loop period T, s (a whole number of sampling periods 1 / sampling_rate).
+float64 period
+
+# The loop: contiguous segments covering loop time [0, period); it repeats with the period.
+TrajectorySegment[] segments
+
+# POI ids in visit order along the loop.
+string[] visit_order
+
+# Per POI, in the order of poi_ids: observations per loop (d_i) and the predicted steady-state
+# peak variance (the planner's bound). max_variance is the largest of them.
+string[] poi_ids
+uint32[] observations
+float64[] peak_variance
+float64 max_variance
+
+# Limits the trajectory was planned with: speed m/s, acceleration m/s^2, jerk m/s^3; 0 = none.
+float64 v_max
+float64 a_max
+float64 j_max
+
+# Sampling rate f_s of the POI observations, Hz.
+float64 sampling_rate
