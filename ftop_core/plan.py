@@ -201,7 +201,8 @@ def _worker_count(requested: int | None, tasks: int) -> int:
     """Processes to use: fork only from a single-threaded process (no locks held elsewhere)."""
     if requested is not None:
         return max(1, min(requested, tasks))
-    if tasks < 16 or threading.active_count() > 1 or sys.platform != "linux":
+    if (tasks < 16 or threading.active_count() > 1 or sys.platform != "linux"
+            or multiprocessing.current_process().daemon):  # pool workers cannot fork again
         return 1
     return max(1, min(os.cpu_count() or 1, 4, tasks // 8))
 
