@@ -1,0 +1,166 @@
+"""``ftop simulate`` and ``ftop experiment`` (registered into the ftop parser by ftop_core.cli).
+
+- ``ftop simulate problem.yaml plan.json [--duration 1200] -o flight.json [--plot flight.png]``
+  flies the plan (:func:`ftop_core.simulate.simulate_plan`) and writes the metrics.
+- ``ftop experiment table1 [--trials 10] [--pois 80] [--jobs N] [--quick] -o results/`` runs the
+  paper's evaluation (:func:`ftop_core.experiments.run_table1`).
+
+Handlers return exit codes; bad input raises ``ftop_core.cli.CommandError`` (one-line error,
+exit status 2) -- a corrupt or foreign plan file included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from .errors import PlanFormatError
+from .planfile import load_plan
+from .problem import load_problem
+
+__all__ = ["register"]
+
+
+def _command_error(message: str) -> Exception:
+    from .cli import CommandError  # lazy: cli imports this module
+
+    return CommandError(message)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from error
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from error
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _speeds(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated speeds, got {text!r}"
+        ) from error
+    if not values or any(not v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected speeds > 0 m/s, got {text!r}")
+    return values
+
+
+def _methods(text: str) -> tuple[str, ...]:
+    from .baselines import METHODS
+
+    values = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [v for v in values if v not in METHODS]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(
+            f"unknown method(s) {', '.join(bad) or text!r}; choose from {', '.join(METHODS)}"
+        )
+    return values
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulate import plot_flight, save_flight, simulate_plan
+
+    problem = load_problem(args.problem)
+    try:
+        plan = load_plan(args.plan)
+    except PlanFormatError as error:
+        raise _command_error(str(error)) from error
+    if tuple(plan.poi_ids) != tuple(problem.ids):
+        raise _command_error(
+            f"{args.plan}: the plan's POIs ({len(plan.poi_ids)}) are not those of "
+            f"{args.problem} ({len(problem.ids)}); re-run ftop plan on this problem"
+        )
+    result = simulate_plan(problem, plan, duration=args.duration, dt=args.dt)
+    save_flight(result, args.output)
+    if args.plot:
+        plot_flight(result, problem, args.plot)
+    m = result.metrics
+    def fmt(value: float | None, unit: str = "") -> str:
+        return "-" if value is None else f"{value:.4g}{unit}"
+
+    print(
+        f"{args.output}: {m['method']} {m['duration']:g} s: coverage {100 * m['coverage']:.1f} %, "
+        f"max variance last loop {fmt(m['max_variance_last_loop'])}, max x-y error "
+        f"{fmt(m['max_xy_error'], ' m')}, loop time {fmt(m['loop_time'], ' s')}"
+        + (f", DIVERGED at {m['diverged_at']:.1f} s" if m["diverged"] else ""),
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    from .experiments import ExperimentSettings, run_table1
+
+    overrides: dict[str, Any] = {
+        "trials": args.trials, "pois": args.pois, "duration": args.duration,
+        "speeds": args.speeds, "methods": args.methods, "size": args.size,
+        "first_seed": args.seed, "jobs": args.jobs, "dt": args.dt,
+    }
+    if args.quick:
+        settings = ExperimentSettings.quick(**overrides)
+    else:
+        settings = ExperimentSettings(**{k: v for k, v in overrides.items() if v is not None})
+    output = Path(args.output)
+    if output.exists() and not output.is_dir():
+        raise _command_error(f"-o {output}: exists and is not a directory")
+    run_table1(output, settings, progress=not args.no_progress)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``simulate`` and ``experiment`` subcommands to the ftop parser."""
+    simulate = subparsers.add_parser(
+        "simulate", help="fly a plan with the quadrotor model and measure the monitoring"
+    )
+    simulate.add_argument("problem", help="problem YAML file")
+    simulate.add_argument("plan", help="plan.json from ftop plan")
+    simulate.add_argument("--duration", type=_positive_float, default=1200.0,
+                          help="flight time, s (default 1200 = 20 min)")
+    simulate.add_argument("--dt", type=_positive_float, default=0.002,
+                          help="integration step, s (default 0.002)")
+    simulate.add_argument("-o", "--output", required=True, help="flight.json to write")
+    simulate.add_argument("--plot", help="PNG: planned vs flown path, variance over time")
+    simulate.set_defaults(func=_cmd_simulate)
+
+    experiment = subparsers.add_parser(
+        "experiment", help="the paper's evaluation (table1: Table 1 and Fig. 7)"
+    )
+    experiment.add_argument("name", choices=["table1"], help="which experiment")
+    experiment.add_argument("--trials", type=_positive_int, default=None,
+                            help="random problems (default 10; --quick: 2)")
+    experiment.add_argument("--pois", type=_positive_int, default=None,
+                            help="POIs per problem (default 80; --quick: 8)")
+    experiment.add_argument("--duration", type=_positive_float, default=None,
+                            help="flight time, s (default 1200; --quick: 120)")
+    experiment.add_argument("--speeds", type=_speeds, default=None,
+                            help="v_max values, comma-separated (default 10,12,14,16,18)")
+    experiment.add_argument("--methods", type=_methods, default=None,
+                            help="comma-separated subset of constant,linear,gka2019,ftop")
+    experiment.add_argument("--size", type=_positive_float, default=None,
+                            help="side of the square area, m (default 450; --quick: 200)")
+    experiment.add_argument("--seed", type=int, default=None, help="seed of the first trial")
+    experiment.add_argument("--jobs", type=_positive_int, default=1,
+                            help="worker processes for planning and flying (default 1)")
+    experiment.add_argument("--dt", type=_positive_float, default=None,
+                            help="integration step, s (default 0.002)")
+    experiment.add_argument("--quick", action="store_true",
+                            help="a small sweep (seconds), for tests")
+    experiment.add_argument("--no-progress", action="store_true", help="no progress bar")
+    experiment.add_argument("-o", "--output", required=True, help="output directory")
+    experiment.set_defaults(func=_cmd_experiment)
