@@ -285,12 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
     planner.add_argument("--plot", help="PNG figure of the plan")
     planner.set_defaults(func=_cmd_plan)
 
-    try:
-        from .sim_cli import register
-    except ImportError:  # the simulation commands are optional in a partial install
-        register = None
-    if register is not None:
-        register(commands)
+    from .sim_cli import register  # simulate, experiment
+
+    register(commands)
     return parser
 
 
