@@ -10,7 +10,7 @@ import statistics
 
 import numpy as np
 
-from ftop_core.plan import plan
+from ftop_core.plan import PlanOptions, plan
 from ftop_core.scenario import paper_scenario
 
 
@@ -18,13 +18,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--pois", type=int, nargs="+", default=[80, 320])
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="region-search processes (default: all cores)")
     args = parser.parse_args()
     keys = ("planning_time_s", "tour_time_s", "gka_time_s", "region_search_time_s",
             "socp_time_s", "bound_time_s")
     for count in args.pois:
         rows = []
         for seed in range(args.seeds):
-            result = plan(paper_scenario(count, seed=seed))
+            result = plan(paper_scenario(count, seed=seed), PlanOptions(workers=args.workers))
             rows.append(result.stats)
             print(f"N={count} seed={seed}: {result.stats['planning_time_s']:.2f} s, "
                   f"loop {result.loop_time:.0f} s, bound {result.max_variance:.2f}, "
