@@ -7,6 +7,7 @@ stderr and exit status 2 (no traceback).
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -16,6 +17,7 @@ import numpy as np
 
 from . import __version__
 from .errors import PlanFormatError, PlanningError
+from .fileio import write_text_atomic
 from .problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from .scenario import PAPER_VEHICLE, paper_scenario
 from .uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
@@ -97,9 +99,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         sys.stdout.write(text)
     else:
         output = Path(args.output)
-        temporary = output.with_name(f".{output.name}.tmp")
-        temporary.write_text(text, encoding="utf-8")
-        temporary.replace(output)
+        write_text_atomic(output, text)
         print(f"wrote {output}: {len(problem.pois)} POIs", file=sys.stderr)
     return 0
 
@@ -183,12 +183,10 @@ def write_samples_csv(plan_result, path: str | Path, step: float) -> int:  # noq
     sample = plan_result.trajectory.sample(times)
     # at t = loop_time report the end of the loop (the same state as t = 0, periodic)
     table = np.column_stack([times, sample.position, sample.velocity, sample.acceleration])
-    output = Path(path)
-    temporary = output.with_name(f".{output.name}.tmp")
-    with temporary.open("w", encoding="utf-8") as handle:
-        handle.write("t,x,y,z,vx,vy,vz,ax,ay,az\n")
-        np.savetxt(handle, table, delimiter=",", fmt="%.9g")
-    temporary.replace(output)
+    buffer = io.StringIO()
+    buffer.write("t,x,y,z,vx,vy,vz,ax,ay,az\n")
+    np.savetxt(buffer, table, delimiter=",", fmt="%.9g")
+    write_text_atomic(path, buffer.getvalue())
     return times.size
 
 

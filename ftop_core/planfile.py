@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from .errors import PlanFormatError
+from .fileio import write_text_atomic
 from .trajectory import Trajectory, TrajectoryFormatError
 
 __all__ = ["Plan", "PLAN_FORMAT_VERSION", "plan_to_dict", "plan_from_dict", "save_plan",
@@ -146,10 +147,7 @@ def plan_from_dict(data: Any) -> Plan:
 
 def save_plan(plan: Plan, path: str | Path) -> None:
     """Write plan.json atomically."""
-    file = Path(path)
-    temporary = file.with_name(f".{file.name}.tmp")
-    temporary.write_text(json.dumps(plan_to_dict(plan), indent=1) + "\n", encoding="utf-8")
-    temporary.replace(file)
+    write_text_atomic(path, json.dumps(plan_to_dict(plan), indent=1) + "\n")
 
 
 def load_plan(path: str | Path) -> Plan:

@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .fileio import write_text_atomic
+
 __all__ = [
     "ProblemError",
     "Poi",
@@ -310,7 +312,4 @@ def load_problem(path: str | Path) -> Problem:
 
 def save_problem(problem: Problem, path: str | Path, header: str | None = None) -> None:
     """Write a problem YAML file (atomically: a temporary file renamed into place)."""
-    file = Path(path)
-    temporary = file.with_name(f".{file.name}.tmp")
-    temporary.write_text(dump_problem_yaml(problem, header), encoding="utf-8")
-    temporary.replace(file)
+    write_text_atomic(path, dump_problem_yaml(problem, header))

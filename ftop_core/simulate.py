@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from .fileio import write_text_atomic
 from .monitoring import coverage_metrics, loop_offset, observed_mask, run_filter
 from .planfile import Plan
 from .problem import Problem
@@ -379,11 +380,8 @@ def simulate_plan(
 
 def save_flight(result: FlightResult, path: str | Path) -> None:
     """Write flight.json (the metrics) atomically."""
-    file = Path(path)
-    temporary = file.with_name(f".{file.name}.tmp")
     data = {"format": "ftop.flight", "version": 1, **result.metrics}
-    temporary.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-    temporary.replace(file)
+    write_text_atomic(path, json.dumps(data, indent=1) + "\n")
 
 
 def plot_flight(result: FlightResult, problem: Problem, path: str | Path) -> None:
