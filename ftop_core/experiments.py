@@ -6,9 +6,10 @@
    setup: 450 m square, r = 10 m, w ~ U[0, 1), v = 40, f_s = 1 Hz).
 2. Plans: every row of :data:`TABLE1_ROWS` for every trial -- Constant, Linear and GKA 2019 at
    v_max 10..18 m/s (:func:`ftop_core.baselines.plan_baseline`) and f-TOP at v_max 10..18 with
-   a_max 17.3 and 19.2 m/s^2 (:func:`ftop_core.plan.plan`, imported lazily; when it is missing
-   the f-TOP rows are skipped with a message). A planner failure is recorded in the row and
-   never stops the sweep. ``--jobs`` plans in parallel (multiprocessing).
+   a_max 17.3 and 19.2 m/s^2 (:func:`ftop_core.plan.plan`); on request (``--methods
+   ...,ftop_cruise``) also f-TOP with the cruise-speed search (links flown at 1, 0.9, 0.8 or
+   0.7 v_max, the best bound wins). A planner failure is recorded in the row and never stops
+   the sweep. ``--jobs`` plans in parallel (multiprocessing).
 3. Flights: all plans are flown for ``duration`` seconds (20 min) in ``jobs`` batches, each a
    single vectorised :func:`ftop_core.simulate.simulate_batch` in its own process.
 4. Outputs in the output directory: ``results.csv`` (one row per flight), ``table1.md`` (the
@@ -55,13 +56,14 @@ __all__ = [
     "run_table1",
     "aggregate",
     "markdown_table",
-    "ftop_available",
 ]
 
 SPEEDS = (10.0, 12.0, 14.0, 16.0, 18.0)
 A_MAX_90, A_MAX_100 = 17.3, 19.2
 METHOD_LABELS = {"constant": "Constant", "linear": "Linear", "gka2019": "GKA 2019",
-                 "ftop": "f-TOP"}
+                 "ftop": "f-TOP", "ftop_cruise": "f-TOP cruise search"}
+FTOP_METHODS = ("ftop", "ftop_cruise")
+CRUISE_FRACTIONS = (1.0, 0.9, 0.8, 0.7)
 
 
 @dataclass(frozen=True)
@@ -84,8 +86,9 @@ def table1_rows(speeds: Sequence[float] = SPEEDS, methods: Sequence[str] | None 
     """Rows in the paper's order: Constant, Linear, GKA 2019, f-TOP 90 %, f-TOP 100 %."""
     methods = list(methods) if methods is not None else [*BASELINE_METHODS, "ftop"]
     rows = [Row(m, float(v)) for m in BASELINE_METHODS if m in methods for v in speeds]
-    if "ftop" in methods:
-        rows += [Row("ftop", float(v), a) for a in (A_MAX_90, A_MAX_100) for v in speeds]
+    for method in FTOP_METHODS:
+        if method in methods:
+            rows += [Row(method, float(v), a) for a in (A_MAX_90, A_MAX_100) for v in speeds]
     return rows
 
 
@@ -114,15 +117,6 @@ class ExperimentSettings:
         return cls(**base)
 
 
-def ftop_available() -> tuple[bool, str]:
-    """(True, "") when ftop_core.plan.plan can be imported, else (False, reason)."""
-    try:
-        from .plan import plan  # noqa: F401
-    except ImportError as error:  # pragma: no cover - depends on the tree
-        return False, f"ftop_core.plan is not available ({error})"
-    return True, ""
-
-
 def sample_phase(settings: ExperimentSettings, trial: int) -> float:
     """The sensor clock's phase in a trial, uniform in [0, 1) sampling periods (seeded).
 
@@ -146,21 +140,16 @@ def _plan_task(task: tuple[ExperimentSettings, int, Row]) -> tuple[int, Row, Pla
         vehicle = Vehicle(v_max=row.v_max, a_max=row.a_max or A_MAX_100,
                           altitude=PAPER_VEHICLE.altitude)
         problem = dataclasses.replace(base, vehicle=vehicle)
-        if row.method == "ftop" and multiprocessing.current_process().daemon:
-            plan = _ftop_in_worker(problem)
+        if row.method == "ftop_cruise":
+            from .plan import PlanOptions
+            from .plan import plan as ftop_plan
+
+            plan = ftop_plan(problem, PlanOptions(cruise_fractions=CRUISE_FRACTIONS))
         else:
-            plan = plan_baseline(problem, row.method)
+            plan = plan_baseline(problem, row.method)  # "ftop" included
         return trial, row, plan, "", time.perf_counter() - started
     except Exception as error:  # noqa: BLE001 - a failed plan is a result, not a crash
         return trial, row, None, f"{type(error).__name__}: {error}", time.perf_counter() - started
-
-
-def _ftop_in_worker(problem: Problem) -> Plan:
-    """f-TOP inside a pool worker: daemonic processes cannot start the planner's own pool."""
-    from .plan import PlanOptions, plan
-
-    fields = {f.name for f in dataclasses.fields(PlanOptions)}
-    return plan(problem, PlanOptions(workers=1) if "workers" in fields else None)
 
 
 _PROGRESS_QUEUE: Any = None
@@ -247,13 +236,6 @@ def run_table1(
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     methods = list(settings.methods)
-    skipped = ""
-    if "ftop" in methods:
-        ok, reason = ftop_available()
-        if not ok:
-            methods.remove("ftop")
-            skipped = f"f-TOP rows skipped: {reason}"
-            say(f"ftop experiment: {skipped}")
     rows = table1_rows(settings.speeds, methods)
     tasks = [(settings, trial, row) for trial in range(settings.trials) for row in rows]
     jobs = max(1, int(settings.jobs))
@@ -339,7 +321,6 @@ def run_table1(
         "command": command,
         "settings": {k: (list(v) if isinstance(v, tuple) else v)
                      for k, v in dataclasses.asdict(settings).items()},
-        "skipped": skipped,
         "flights": len(specs),
         "failed_plans": sum(1 for item in planned if item[2] is None),
         "flight_hours": flight_hours,
@@ -462,8 +443,7 @@ def markdown_table(summary_rows: list[dict], summary: dict | None = None) -> str
     if summary:
         lines.append(f"Command: `{summary['command']}`  ")
         lines.append(f"{summary['flights']} flights, {summary['flight_hours']:.1f} flight-hours, "
-                     f"wall {summary['wall_seconds']:.0f} s"
-                     + (f"; {summary['skipped']}" if summary.get("skipped") else ""))
+                     f"wall {summary['wall_seconds']:.0f} s")
         lines.append("")
     lines.append("| Method | v_max | a_max | Max Covar (%) avg | min | max | Max X-Y Error (m) avg "
                  "| min | max | Coverage (%) avg | min | max | Loop Time (s) avg | diverged |")

@@ -63,12 +63,14 @@ def _speeds(text: str) -> tuple[float, ...]:
 
 def _methods(text: str) -> tuple[str, ...]:
     from .baselines import METHODS
+    from .experiments import FTOP_METHODS
 
+    allowed = (*METHODS, *(m for m in FTOP_METHODS if m not in METHODS))
     values = tuple(x.strip() for x in text.split(",") if x.strip())
-    bad = [v for v in values if v not in METHODS]
+    bad = [v for v in values if v not in allowed]
     if not values or bad:
         raise argparse.ArgumentTypeError(
-            f"unknown method(s) {', '.join(bad) or text!r}; choose from {', '.join(METHODS)}"
+            f"unknown method(s) {', '.join(bad) or text!r}; choose from {', '.join(allowed)}"
         )
     return values
 

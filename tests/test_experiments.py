@@ -46,9 +46,8 @@ def test_quick_experiment_writes_csv_markdown_and_plot(tmp_path, capsys):
         records = list(csv.DictReader(handle))
     methods = {r["method"] for r in records}
     assert {"constant", "linear", "gka2019"} <= methods
-    ftop_ok, _ = experiments.ftop_available()
-    assert ("ftop" in methods) == ftop_ok
-    assert len(records) == (10 if ftop_ok else 6)
+    assert "ftop" in methods
+    assert len(records) == 10
     for record in records:
         assert record["error"] == ""
         assert 0.0 <= float(record["coverage"]) <= 1.0
@@ -102,3 +101,19 @@ def test_markdown_shows_diverged_errors_as_over_100():
     assert rows[0]["diverged"] == 1 and rows[0]["coverage_pct"]["avg"] == pytest.approx(70.0)
     line = markdown_table(rows).splitlines()[-1]
     assert "| >100 | 40.0 | >100 |" in line and "| 1/2 |" in line
+
+
+def test_cruise_search_rows_run_on_request(tmp_path):
+    out = tmp_path / "cruise"
+    code = run_cli(["experiment", "table1", "--quick", "--trials", "1", "--duration", "60",
+                    "--methods", "ftop,ftop_cruise", "--speeds", "16", "--no-progress",
+                    "-o", str(out)])
+    assert code == 0
+    with (out / "results.csv").open() as handle:
+        records = list(csv.DictReader(handle))
+    assert sorted(r["method"] for r in records) == ["ftop", "ftop", "ftop_cruise", "ftop_cruise"]
+    assert all(r["error"] == "" for r in records)
+    bound = {(r["method"], r["a_max"]): float(r["planned_max_variance"]) for r in records}
+    for a_max in {r["a_max"] for r in records}:  # v_max itself is one of the candidates
+        assert bound["ftop_cruise", a_max] <= bound["ftop", a_max] * (1 + 1e-9)
+    assert "f-TOP cruise search" in (out / "table1.md").read_text()
