@@ -132,17 +132,17 @@ class _RegionSolver:
         self.solver_time = 0.0
         self.search_time = 0.0
 
-    def t_max(self, region: Region) -> float:
-        """Give up above this dwell: generous multiples of the region's natural time scales."""
+    def t_max(self, region: Region, t_min: float) -> float:
+        """Give up above this dwell: ``t_min`` plus generous multiples of the natural scales."""
         v, a = self.limits.v_max, self.limits.a_max
         natural = 2 * region.radius / v + 2 * v / a + duration_lower_bound(region, self.limits)
-        return max(30.0, 6.0 * natural)
+        return t_min + max(30.0, 6.0 * natural)
 
     def _search(self, key: tuple[int, int]) -> DwellResult:
         region = self.regions[key[0]]
         return shortest_feasible_dwell(
             region, self.limits, t_min=key[1] / self.rate,
-            rel_tol=self.options.dwell_tolerance, t_max=self.t_max(region),
+            rel_tol=self.options.dwell_tolerance, t_max=self.t_max(region, key[1] / self.rate),
             knot_spacing=self.options.knot_spacing,
         )
 

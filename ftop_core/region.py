@@ -71,6 +71,7 @@ __all__ = [
 ]
 
 _BOUNDARY_TOL = 1e-9  # relative tolerance on quantities fixed by the boundary conditions
+MAX_INTERVALS = 2000  # knot intervals allowed when the geometry needs more than knot_count
 
 
 class InfeasibleRegion(PlanningError):
@@ -80,6 +81,10 @@ class InfeasibleRegion(PlanningError):
         super().__init__(f"region of POI {poi_id!r} is infeasible: {reason}")
         self.poi_id = poi_id
         self.reason = reason
+
+    def __reduce__(self) -> tuple:
+        # picklable with its own arguments (it crosses process boundaries in plan())
+        return (type(self), (self.poi_id, self.reason))
 
 
 @dataclass(frozen=True)
@@ -447,7 +452,15 @@ def solve_region(
     """
     if not duration > 0:
         raise ValueError("duration must be positive")
-    m = knot_count(duration, knot_spacing) if n_intervals is None else int(n_intervals)
+    if n_intervals is None:
+        m = knot_count(duration, knot_spacing)
+        # The boundary control points sit |v| dt from the entry/exit point: keep that within
+        # the radius, so long dwells in small discs stay feasible (up to 2000 intervals).
+        speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
+        if speed > 0:
+            m = max(m, min(math.ceil(duration * speed / region.radius - 1e-9), MAX_INTERVALS))
+    else:
+        m = int(n_intervals)
     has_jerk = limits.j_max is not None
     tpl = _template(m, has_jerk)
     dt = duration / m

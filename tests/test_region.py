@@ -231,3 +231,31 @@ def test_input_validation():
     with pytest.raises(ValueError):
         solve_region(turn_region(0.0, 10.0), Limits(10.0, A_MAX), 2.0, n_intervals=3)
     assert knot_count(0.05) == 8 and knot_count(1.25) == 13 and knot_count(100.0) == 200
+
+
+def test_infeasible_region_survives_pickling():
+    import pickle
+
+    from ftop_core.region import InfeasibleRegion
+
+    error = pickle.loads(pickle.dumps(InfeasibleRegion("p7", "too sharp")))
+    assert isinstance(error, InfeasibleRegion)
+    assert (error.poi_id, error.reason) == ("p7", "too sharp")
+    assert "p7" in str(error)
+
+
+def test_long_dwell_in_a_small_disc_is_feasible():
+    """A 400 s dwell at 3.5 m/s in a 1.6 m disc: the knot spacing follows the geometry.
+
+    With the default 200 intervals the boundary control points alone leave the disc.
+    """
+    region = Region("tiny", np.zeros(2), 1.6, np.array([-1.6, 0.0]), np.array([3.5, 0.0]),
+                    np.array([0.0, 1.6]), np.array([0.0, 3.5]))
+    limits = Limits(3.5, 20.0)
+    assert not solve_region(region, limits, 400.0, n_intervals=200).feasible
+    solution = solve_region(region, limits, 400.0)
+    assert solution.feasible, solution.reason
+    assert solution.dt <= 1.6 / 3.5 + 1e-12
+    t = np.linspace(0.0, solution.duration, 400001)
+    xy = bspline.evaluate(solution.control_points, solution.dt, t)
+    assert np.linalg.norm(xy, axis=1).max() <= 1.6 * (1 + 1e-6)
