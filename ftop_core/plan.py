@@ -40,6 +40,7 @@ from .planfile import Plan
 from .problem import Problem
 from .region import (
     DwellResult,
+    InfeasibleRegion,
     Limits,
     Region,
     RegionSolution,
@@ -69,6 +70,9 @@ class PlanOptions:
             default); with e.g. ``(1.0, 0.9, 0.8)`` a higher v_max can never give a worse plan
             than a lower one on the same list, because entering regions slower can shorten
             the dwell more than it lengthens the links.
+        fallback_fractions: slower cruise speeds (fractions of v_max, tried in this order) used
+            only when every cruise fraction leaves a region infeasible, e.g. a disc too small
+            to slow down in at v_max; ``()`` fails instead.
         workers: processes for the region searches. None (default): all cores, but only when
             the calling process has a single thread (fork is then safe); 1: in this process.
     """
@@ -79,6 +83,7 @@ class PlanOptions:
     knot_spacing: float = 0.1
     dwell_tolerance: float = 0.005
     cruise_fractions: tuple[float, ...] = (1.0,)
+    fallback_fractions: tuple[float, ...] = (0.75, 0.5, 0.35, 0.25)
     workers: int | None = None
 
     def __post_init__(self) -> None:
@@ -90,6 +95,8 @@ class PlanOptions:
             raise ValueError("knot_spacing must be > 0 and 0 < dwell_tolerance < 1")
         if self.workers is not None and self.workers < 1:
             raise ValueError("workers must be >= 1 or None")
+        if not all(0 < f <= 1 for f in self.fallback_fractions):
+            raise ValueError("fallback_fractions must be values in (0, 1]")
         if not self.cruise_fractions or not all(0 < f <= 1 for f in self.cruise_fractions):
             raise ValueError("cruise_fractions must be a non-empty list of values in (0, 1]")
 
@@ -277,22 +284,33 @@ def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
     tour_time = time.perf_counter() - started
     best: Plan | None = None
     failure: PlanningError | None = None
-    tried = []
-    for fraction in options.cruise_fractions:
+    tried: list[dict] = []
+
+    def attempt(fraction: float) -> None:
+        nonlocal best, failure
         speed = fraction * problem.vehicle.v_max
         try:
             candidate = _plan_at_speed(problem, options, geometry, speed)
-        except PlanningError as error:
+        except InfeasibleRegion as error:
             failure = failure or error
             tried.append({"cruise_speed": speed, "error": str(error)})
-            continue
+            return
         tried.append({"cruise_speed": speed, "max_variance": candidate.max_variance,
                       "loop_time": candidate.loop_time})
         if best is None or candidate.max_variance < best.max_variance:
             best = candidate
+
+    for fraction in options.cruise_fractions:
+        attempt(fraction)
+    for fraction in options.fallback_fractions:  # slower links, only if nothing was feasible
+        if best is not None:
+            break
+        attempt(fraction)
     if best is None:
         assert failure is not None
-        raise failure
+        speeds = ", ".join(f"{t['cruise_speed']:g}" for t in tried)
+        raise InfeasibleRegion(failure.poi_id,
+                               f"{failure.reason} (also with links flown at {speeds} m/s)")
     stats = dict(best.stats)
     stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
                  cruise_candidates=tried)

@@ -527,6 +527,40 @@ def solve_region(
 # ----------------------------------------------------------------------------------------------
 
 
+def _reach(region: Region, point: np.ndarray, direction: np.ndarray) -> float:
+    """Distance from ``point`` along the unit ``direction`` to the far side of the disc (m)."""
+    offset = region.centre - point
+    along = float(offset @ direction)
+    across2 = float(offset @ offset) - along * along
+    return along + math.sqrt(max(region.radius**2 - across2, 0.0))
+
+
+def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str | None:
+    """Why no trajectory can stay ``>= t_min`` s in the disc, or None if that may be possible.
+
+    Necessary condition, exact for the motion along the entry direction u: with speed s along
+    u and ``|a| <= a_max``, the vehicle travels at least ``s^2 / (2 a_max)`` before its speed
+    along u reaches zero, and at least ``s T - a_max T^2 / 2`` in ``T <= s / a_max``. Both must
+    fit in the disc's extent along u. The same holds backwards in time for the exit.
+    """
+    a = limits.a_max
+    for point, velocity, when in ((region.p_in, region.v_in, "entering"),
+                                  (region.p_out, -region.v_out, "leaving")):
+        speed = float(np.linalg.norm(velocity))
+        if speed == 0.0:
+            continue
+        reach = _reach(region, point, velocity / speed)
+        braking = speed * speed / (2.0 * a)
+        if braking <= reach * (1.0 + 1e-9):
+            continue
+        if t_min < speed / a and speed * t_min - 0.5 * a * t_min**2 <= reach * (1.0 + 1e-9):
+            continue
+        return (f"{when} at {speed:g} m/s the vehicle needs {braking:.3g} m to stop "
+                f"(a_max {a:g} m/s^2) but the disc extends {reach:.3g} m, and it cannot stay "
+                f"inside for {t_min:g} s without stopping")
+    return None
+
+
 def shortest_feasible_dwell(
     region: Region,
     limits: Limits,
@@ -550,6 +584,9 @@ def shortest_feasible_dwell(
     """
     if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
         raise ValueError("need growth > 1 and 0 < rel_tol < 1")
+    impossible = dwell_impossible_reason(region, limits, t_min)
+    if impossible is not None:
+        raise InfeasibleRegion(region.poi_id, impossible)
     t_lb = duration_lower_bound(region, limits, t_min)
     t_lb = max(t_lb, 1e-3)
     n_solves = 0

@@ -125,7 +125,8 @@ def test_plan_reports_an_infeasible_region(tmp_path):
     problem.write_text(
         "sampling: {rate_hz: 1.0}\nvehicle: {v_max: 16.0, a_max: 1.0, altitude: 20.0}\n"
         "pois:\n"
-        "  - {id: a, position: [0, 0, 20], radius: 10, process_noise: 0.5, measurement_noise: 40}\n"
+        "  - {id: a, position: [0, 0, 20], radius: 0.01, process_noise: 0.5, "
+        "measurement_noise: 40}\n"
         "  - {id: b, position: [90, 0, 20], radius: 10, process_noise: 0.5, "
         "measurement_noise: 40}\n"
     )

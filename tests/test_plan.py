@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from ftop_core.errors import PlanningError
 from ftop_core.observability import INSIDE_TOLERANCE
 from ftop_core.plan import PlanOptions, plan
 from ftop_core.planfile import plan_from_dict, plan_to_dict
@@ -182,9 +181,22 @@ def test_odd_problems_plan_or_fail_clearly(radii, vehicle):
 
 
 def test_infeasible_region_names_the_poi():
-    problem = two_pois(a_max=1.0)
-    with pytest.raises(PlanningError, match="'a'|'b'"):
+    base = two_pois()
+    tiny = Poi("a", base.pois[0].position, 0.01, 0.5, 40.0)  # cannot slow down in 2 cm
+    problem = Problem((tiny, base.pois[1]), base.vehicle, 1.0)
+    with pytest.raises(InfeasibleRegion, match="'a'") as caught:
         plan(problem)
+    assert caught.value.poi_id == "a"
+    assert "also with links flown at" in str(caught.value)  # the slower fallbacks were tried
+
+
+def test_slower_links_rescue_a_region_too_small_for_v_max():
+    problem = two_pois(a_max=3.0)  # 16 m/s needs 43 m to stop; the discs are 20 m wide
+    result = plan(problem)
+    assert result.stats["cruise_speed"] < problem.vehicle.v_max
+    check_guarantees(problem, result)
+    failed = [t for t in result.stats["cruise_candidates"] if "error" in t]
+    assert failed and failed[0]["cruise_speed"] == problem.vehicle.v_max
 
 
 def test_cruise_search_makes_a_higher_speed_limit_no_worse():

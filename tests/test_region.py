@@ -259,3 +259,29 @@ def test_long_dwell_in_a_small_disc_is_feasible():
     t = np.linspace(0.0, solution.duration, 400001)
     xy = bspline.evaluate(solution.control_points, solution.dt, t)
     assert np.linalg.norm(xy, axis=1).max() <= 1.6 * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("speed, radius, t_min", [(16.0, 0.5, 1.0), (16.0, 3.0, 2.0),
+                                                   (8.0, 0.8, 3.0)])
+def test_quick_impossibility_check_agrees_with_the_socp(speed, radius, t_min):
+    """When the braking argument says impossible, no SOCP duration >= t_min is feasible."""
+    from ftop_core.region import dwell_impossible_reason
+
+    region = Region("p", np.zeros(2), radius, np.array([-radius, 0.0]), np.array([speed, 0.0]),
+                    np.array([radius, 0.0]), np.array([speed, 0.0]))
+    limits = Limits(speed, 17.3)
+    reason = dwell_impossible_reason(region, limits, t_min)
+    assert reason is not None and "to stop" in reason
+    for duration in np.geomspace(t_min, 20 * t_min, 12):
+        assert not solve_region(region, limits, float(duration)).feasible
+    with pytest.raises(InfeasibleRegion, match="to stop"):
+        shortest_feasible_dwell(region, limits, t_min)
+
+
+def test_quick_check_allows_a_region_that_the_socp_solves():
+    from ftop_core.region import dwell_impossible_reason
+
+    region = Region("p", np.zeros(2), 10.0, np.array([-10.0, 0.0]), np.array([16.0, 0.0]),
+                    np.array([0.0, 10.0]), np.array([0.0, 16.0]))
+    assert dwell_impossible_reason(region, Limits(16.0, 17.3), 1.0) is None
+    assert shortest_feasible_dwell(region, Limits(16.0, 17.3), 1.0).solution.feasible
