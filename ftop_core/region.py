@@ -541,9 +541,11 @@ def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str
     Necessary condition, exact for the motion along the entry direction u: with speed s along
     u and ``|a| <= a_max``, the vehicle travels at least ``s^2 / (2 a_max)`` before its speed
     along u reaches zero, and at least ``s T - a_max T^2 / 2`` in ``T <= s / a_max``. Both must
-    fit in the disc's extent along u. The same holds backwards in time for the exit.
+    fit in the disc's extent along u. The same holds backwards in time for the exit. Any
+    duration is at least :func:`duration_lower_bound` (e.g. the turn ``|v_out - v_in| / a``).
     """
     a = limits.a_max
+    t_min = duration_lower_bound(region, limits, t_min)
     for point, velocity, when in ((region.p_in, region.v_in, "entering"),
                                   (region.p_out, -region.v_out, "leaving")):
         speed = float(np.linalg.norm(velocity))

@@ -220,7 +220,17 @@ def test_impossible_turn_raises_with_poi_id():
         shortest_feasible_dwell(region, Limits(20.0, 5.0), t_max=12.0)
     assert info.value.poi_id == "poi-42"
     assert "poi-42" in str(info.value)
-    assert "12 s" in info.value.reason and "r=1" in info.value.reason
+    # the braking check answers before any SOCP: 20 m/s needs 40 m to stop in a 2 m disc
+    assert "to stop" in info.value.reason and "20 m/s" in info.value.reason
+
+
+def test_scan_limit_reason_when_braking_is_possible():
+    region = turn_region(150.0, 6.0, radius=2.0, poi_id="poi-7")
+    limits = Limits(6.0, 5.0, j_max=0.5)  # can brake in the disc, but the jerk limit forbids it
+    with pytest.raises(InfeasibleRegion) as info:
+        shortest_feasible_dwell(region, limits, t_max=12.0)
+    assert info.value.poi_id == "poi-7"
+    assert "12 s" in info.value.reason and "r=2" in info.value.reason
 
 
 def test_input_validation():
