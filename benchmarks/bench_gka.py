@@ -102,14 +102,40 @@ def statistics_vs_exhaustive(cases: int, seed: int) -> None:
           f"({100 * prop2_misses / compared:.1f} %)")
 
 
+def wide_hunt(cases: int, seed: int) -> None:
+    """Greedy vs the exact optimum on wider random cases (w up to 8, per-POI v, dwells).
+
+    The exact optimum equals exhaustive search (tests/test_gka.py).
+    """
+    rng = np.random.default_rng(seed)
+    compared = misses = 0
+    for _ in range(cases):
+        n = int(rng.integers(2, 5))
+        w = rng.uniform(0.01, 2, n) ** rng.choice([1, 2, 3])
+        v = rng.uniform(0.1, 50, n) if rng.random() < 0.5 else float(rng.uniform(0.1, 50))
+        data = GkaInput(w, v, float(rng.choice([0.5, 1.0, 2.0, 5.0])), float(rng.uniform(0, 20)),
+                        rng.uniform(0, 4, n) * (rng.random(n) < 0.6))
+        greedy = greedy_knockdown(data)
+        exact = optimal_observations(data, start=greedy)
+        if np.any(greedy.observations > 7) or np.any(exact.observations > 7):
+            continue
+        compared += 1
+        misses += greedy.max_variance > exact.max_variance * (1 + 1e-12)
+    print(f"\nwide hunt: greedy optimal in {compared - misses} of {compared} cases")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--cases", type=int, default=600)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--seed", type=int, default=12)
+    parser.add_argument("--wide", type=int, default=0,
+                        help="also compare greedy with the exact optimum on this many wider cases")
     args = parser.parse_args()
     timing(args.repeats)
     statistics_vs_exhaustive(args.cases, args.seed)
+    if args.wide:
+        wide_hunt(args.wide, args.seed + 87)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ import numpy as np
 from . import __version__
 from .errors import PlanFormatError, PlanningError
 from .fileio import write_text_atomic
+from .planfile import Plan, save_plan
 from .problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from .scenario import PAPER_VEHICLE, paper_scenario
 from .uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
@@ -155,10 +156,10 @@ def _cmd_bound(args: argparse.Namespace) -> int:
 PLAN_METHODS = ("ftop", "constant", "linear", "gka2019")
 
 
-def _plan_for(  # noqa: ANN202
+def _plan_for(
     problem: Problem, method: str, observations: str = "exact",
     cruise_fractions: tuple[float, ...] = (1.0,),
-):
+) -> Plan:
     """Plan with f-TOP or one of the baselines (all return the same Plan type)."""
     if method == "ftop":
         from .plan import PlanOptions, plan
@@ -173,7 +174,7 @@ def _plan_for(  # noqa: ANN202
     return plan_baseline(problem, method)
 
 
-def write_samples_csv(plan_result, path: str | Path, step: float) -> int:  # noqa: ANN001
+def write_samples_csv(plan_result: Plan, path: str | Path, step: float) -> int:
     """One loop sampled from t = 0 to t = loop_time inclusive: t,x,y,z,vx,vy,vz,ax,ay,az."""
     period = plan_result.loop_time
     count = int(np.floor(period / step + 1e-9)) + 1
@@ -191,8 +192,6 @@ def write_samples_csv(plan_result, path: str | Path, step: float) -> int:  # noq
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from .planfile import save_plan
-
     if not (np.isfinite(args.dt) and args.dt > 0):
         raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
     problem = load_problem(args.problem)

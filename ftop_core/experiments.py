@@ -44,6 +44,8 @@ from typing import Any
 import numpy as np
 
 from .baselines import BASELINE_METHODS, plan_baseline
+from .plan import PlanOptions
+from .plan import plan as ftop_plan
 from .planfile import Plan
 from .problem import Problem, Vehicle
 from .scenario import PAPER_VEHICLE, paper_scenario
@@ -141,9 +143,6 @@ def _plan_task(task: tuple[ExperimentSettings, int, Row]) -> tuple[int, Row, Pla
                           altitude=PAPER_VEHICLE.altitude)
         problem = dataclasses.replace(base, vehicle=vehicle)
         if row.method == "ftop_cruise":
-            from .plan import PlanOptions
-            from .plan import plan as ftop_plan
-
             plan = ftop_plan(problem, PlanOptions(cruise_fractions=CRUISE_FRACTIONS))
         else:
             plan = plan_baseline(problem, row.method)  # "ftop" included

@@ -4,7 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["write_text_atomic"]
+__all__ = ["read_text", "write_text_atomic"]
+
+
+def read_text(path: str | Path, error: type[Exception]) -> str:
+    """The UTF-8 text of ``path``; if unreadable, raises ``error("<path>: cannot read: ...")``."""
+    file = Path(path)
+    try:
+        return file.read_text(encoding="utf-8")
+    except OSError as failure:
+        raise error(f"{file}: cannot read: {failure.strerror or failure}") from failure
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

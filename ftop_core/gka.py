@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .uncertainty import observation_block, stationary_posterior
+from .uncertainty import Moebius, observation_block, stationary_posterior, steady_state_peak
 
 __all__ = [
     "GkaInput",
@@ -151,9 +151,8 @@ def peak_variances(data: GkaInput, observations: np.ndarray) -> tuple[int, np.nd
     """(K, exact peak variance of each POI) for an observation vector."""
     d = np.asarray(observations, dtype=np.int64)
     k = loop_samples_for(data, d)
-    block = observation_block(data.process_noise, data.measurement_noise, data.sampling_rate, d)
-    gap = (k - d + 1) * data.process_noise / data.sampling_rate
-    return k, block.then_predict(gap).fixed_point()
+    return k, steady_state_peak(data.process_noise, data.measurement_noise, data.sampling_rate,
+                                k, d)
 
 
 def _prop2_saturated(
@@ -291,8 +290,9 @@ def greedy_knockdown(
     d = free_observations(data)
     if initial is not None:
         d = np.maximum(d, np.asarray(initial, dtype=np.int64))
-    block = observation_block(w, v, rate, d)
-    a, b, c, e = (np.array(x, dtype=float) for x in (block.a, block.b, block.c, block.e))
+    start = observation_block(w, v, rate, d)
+    # per-POI block maps, updated in place for the POI that gets an observation
+    block = Moebius(*(np.array(x, dtype=float) for x in (start.a, start.b, start.c, start.e)))
     dwell = data.min_dwell * rate
     history_max: list[float] = []
     history_increment: list[int] = []
@@ -305,7 +305,7 @@ def greedy_knockdown(
         cost = float(data.travel_time * rate + np.maximum(dwell, d).sum())
         k = int(_ceil_samples(cost))
         gap = (k - d + 1) * q
-        peaks = _fixed_point(a + gap * c, b + gap * e, c, e)
+        peaks = block.then_predict(gap).fixed_point()
         current = float(peaks.max())
         history_max.append(current)
         if current < best_max:
@@ -329,7 +329,8 @@ def greedy_knockdown(
         d[target] += 1
         history_increment.append(target)
         new = observation_block(w[target], v[target], rate, d[target])
-        a[target], b[target], c[target], e[target] = new.a, new.b, new.c, new.e
+        for name in ("a", "b", "c", "e"):
+            getattr(block, name)[target] = getattr(new, name)
         iteration += 1
     return GkaResult(
         observations=best_d,
@@ -343,13 +344,6 @@ def greedy_knockdown(
         stopped_by=stopped_by,
         cap_hit=cap_hit,
     )
-
-
-def _fixed_point(a: np.ndarray, b: np.ndarray, c: np.ndarray, e: np.ndarray) -> np.ndarray:
-    half_diff = 0.5 * (a - e)
-    root = np.sqrt(half_diff * half_diff + b * c)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(half_diff >= 0, (half_diff + root) / c, b / (root - half_diff))
 
 
 def optimal_observations(

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .errors import PlanFormatError
-from .fileio import write_text_atomic
+from .fileio import read_text, write_text_atomic
 from .trajectory import Trajectory, TrajectoryFormatError
 
 __all__ = ["Plan", "PLAN_FORMAT_VERSION", "plan_to_dict", "plan_from_dict", "save_plan",
@@ -153,10 +153,7 @@ def save_plan(plan: Plan, path: str | Path) -> None:
 def load_plan(path: str | Path) -> Plan:
     """Read plan.json; raises :class:`PlanFormatError` on a corrupt or foreign file."""
     file = Path(path)
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as error:
-        raise PlanFormatError(f"{file}: cannot read: {error.strerror or error}") from error
+    text = read_text(file, PlanFormatError)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:

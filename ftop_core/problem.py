@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .fileio import write_text_atomic
+from .fileio import read_text, write_text_atomic
 
 __all__ = [
     "ProblemError",
@@ -296,10 +296,7 @@ def dump_problem_yaml(problem: Problem, header: str | None = None) -> str:
 def load_problem(path: str | Path) -> Problem:
     """Read and validate a problem YAML file; raises :class:`ProblemError` on bad content."""
     file = Path(path)
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ProblemError(f"{file}: cannot read: {error.strerror or error}") from error
+    text = read_text(file, ProblemError)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as error:

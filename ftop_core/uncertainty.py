@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "Moebius",
     "NonIntegerLoopError",
     "loop_samples",
     "observation_block",
@@ -123,6 +124,7 @@ class Moebius:
         return Moebius(self.a + noise * self.c, self.b + noise * self.e, self.c, self.e)
 
     def __call__(self, prior: np.ndarray) -> np.ndarray:
+        """Apply the map to prior variances."""
         return (self.a * prior + self.b) / (self.c * prior + self.e)
 
     def fixed_point(self) -> np.ndarray:
