@@ -12,15 +12,15 @@ import time
 
 import numpy as np
 
-from ftop_core.gka import (
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.gka import (
     GkaInput,
     free_observations,
     greedy_knockdown,
     optimal_observations,
     peak_variances,
 )
-from ftop_core.scenario import paper_scenario
-from ftop_core.tour import tour_geometry, visit_order
+from ftop_core.planning.tour import tour_geometry, visit_order
 
 
 def paper_input(count: int, seed: int, min_dwell: float) -> GkaInput:

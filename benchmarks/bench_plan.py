@@ -10,8 +10,8 @@ import statistics
 
 import numpy as np
 
-from ftop_core.plan import PlanOptions, plan
-from ftop_core.scenario import paper_scenario
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.plan import PlanOptions, plan
 
 
 def main() -> None:

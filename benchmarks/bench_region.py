@@ -15,7 +15,13 @@ import time
 
 import numpy as np
 
-from ftop_core.region import InfeasibleRegion, Limits, Region, shortest_feasible_dwell, solve_region
+from ftop_core.planning.region import (
+    InfeasibleRegion,
+    Limits,
+    Region,
+    shortest_feasible_dwell,
+    solve_region,
+)
 
 RADIUS = 10.0
 A_MAX = 17.3

@@ -1,7 +1,7 @@
-"""Benchmark of ftop_core.simulate.simulate_batch: wall time per simulated flight-hour.
+"""Benchmark of ftop_core.simulation.simulate.simulate_batch: wall time per simulated flight-hour.
 
 Flights are Table-1 style: 80-POI paper scenarios, the three baselines and f-TOP (when
-ftop_core.plan is available) at v_max 10..18 m/s, 2 ms steps. For each batch size B the same
+the planner is available) at v_max 10..18 m/s, 2 ms steps. For each batch size B the same
 flights are flown for ``--seconds`` of simulated time in one batch; the figure of merit is
 wall seconds per simulated flight-hour (one process, one core). The full Table-1 sweep is
 250 flights x 20 min = 83.3 flight-hours; the estimate printed at the end assumes ``--jobs 2``
@@ -20,11 +20,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ftop_core.baselines import plan_baseline  # noqa: E402
-from ftop_core.experiments import ftop_available  # noqa: E402
-from ftop_core.problem import Vehicle  # noqa: E402
-from ftop_core.scenario import paper_scenario  # noqa: E402
-from ftop_core.simulate import FlightSpec, simulate_batch  # noqa: E402
+from ftop_core.evaluation.baselines import plan_baseline  # noqa: E402
+from ftop_core.evaluation.experiments import ftop_available  # noqa: E402
+from ftop_core.evaluation.scenario import paper_scenario  # noqa: E402
+from ftop_core.planning.problem import Vehicle  # noqa: E402
+from ftop_core.simulation.simulate import FlightSpec, simulate_batch  # noqa: E402
 
 
 def flights(count: int, seconds: float) -> list[FlightSpec]:

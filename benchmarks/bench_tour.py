@@ -1,4 +1,4 @@
-"""Benchmark of ftop_core.tour.visit_order: run time and optimality gap.
+"""Benchmark of ftop_core.planning.tour.visit_order: run time and optimality gap.
 
 Instances are paper-style (Sec. 6): non-overlapping observation discs of radius 10 m whose
 centres are rejection-sampled in a square (ENU, metres) -- 450 m for N <= 80, grown with sqrt(N)
@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from ftop_core.tour import exact_tour, tour_length, visit_order  # noqa: E402
+from ftop_core.planning.tour import exact_tour, tour_length, visit_order  # noqa: E402
 
 RADIUS = 10.0  # m
 

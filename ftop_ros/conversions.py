@@ -23,9 +23,9 @@ from nav_msgs.msg import Path
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ftop_core.planfile import Plan
-from ftop_core.problem import Problem, ProblemError, Vehicle, problem_from_dict
-from ftop_core.trajectory import (
+from ftop_core.planning.planfile import Plan
+from ftop_core.planning.problem import Problem, ProblemError, Vehicle, problem_from_dict
+from ftop_core.planning.trajectory import (
     TRAJECTORY_FORMAT_VERSION,
     LineSegment,
     Segment,
@@ -33,7 +33,7 @@ from ftop_core.trajectory import (
     Trajectory,
     TrajectoryFormatError,
 )
-from ftop_core.transition import PrefixedTrajectory
+from ftop_core.planning.transition import PrefixedTrajectory
 
 __all__ = [
     "markers_from_plan",
@@ -218,7 +218,7 @@ def problem_from_poi_array(
 ) -> Problem:
     """Validated Problem of a PoiArray with the given vehicle and sampling rate.
 
-    Validation is :func:`ftop_core.problem.problem_from_dict`'s (finite numbers, positive
+    Validation is :func:`ftop_core.planning.problem.problem_from_dict`'s (finite numbers, positive
     radii and noise, unique ids, non-overlapping regions, at least two POIs). The array's frame
     must be ``frame_id`` (an empty frame_id is taken to mean it).
 

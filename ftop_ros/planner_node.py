@@ -25,14 +25,14 @@ Replanning while flying (timing contract, see ftop_msgs/Trajectory): after the o
 returns, the earliest switch time is ``now + planning_budget_s`` (never before the active
 trajectory's start); the switch time ``t_s`` is that instant or, if no feasible transition
 leaves from there, one of the next segment boundaries of the active trajectory
-(:func:`ftop_core.transition.replan_transition`). The new trajectory has ``start_stamp = t_s``
-and begins with a transition (:mod:`ftop_core.transition`) from the active trajectory's
-position, velocity and acceleration at ``t_s`` onto the new loop; the tracker keeps flying the
-active trajectory until ``t_s`` and switches exactly then. If the transition is not ready a
-quarter of the budget before the earliest switch time, it is recomputed for a later one. The
-transition respects the new limits or, when no transition within them leaves the active state
-(limits were lowered), the larger of the old and new limits. The first trajectory has no
-transition and starts when it is published.
+(:func:`ftop_core.planning.transition.replan_transition`). The new trajectory has
+``start_stamp = t_s`` and begins with a transition (:mod:`ftop_core.planning.transition`)
+from the active trajectory's position, velocity and acceleration at ``t_s`` onto the new
+loop; the tracker keeps flying the active trajectory until ``t_s`` and switches exactly then.
+If the transition is not ready a quarter of the budget before the earliest switch time, it is
+recomputed for a later one. The transition respects the new limits or, when no transition
+within them leaves the active state (limits were lowered), the larger of the old and new
+limits. The first trajectory has no transition and starts when it is published.
 
 A failed plan (bad POIs, infeasible limits, any error) publishes a ``failed`` status with the
 reason and keeps the previous trajectory published; the node stays up.
@@ -80,11 +80,11 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ftop_core.errors import PlanningError
-from ftop_core.plan import PlanOptions, plan
-from ftop_core.planfile import Plan
-from ftop_core.problem import Poi, Problem, ProblemError, Vehicle, load_problem
-from ftop_core.region import Limits
-from ftop_core.transition import (
+from ftop_core.planning.plan import PlanOptions, plan
+from ftop_core.planning.planfile import Plan
+from ftop_core.planning.problem import Poi, Problem, ProblemError, Vehicle, load_problem
+from ftop_core.planning.region import Limits
+from ftop_core.planning.transition import (
     PrefixedTrajectory,
     Transition,
     TransitionError,
@@ -245,7 +245,7 @@ class _Outcome:
 
 
 class PlannerNode(Node):
-    """ROS face of :func:`ftop_core.plan.plan` (see the module docstring)."""
+    """ROS face of :func:`ftop_core.planning.plan.plan` (see the module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)

@@ -4,14 +4,14 @@ import math
 import numpy as np
 import pytest
 
-from ftop_core.baselines import linear_speeds, plan_baseline
-from ftop_core.gka import GkaInput, greedy_knockdown
-from ftop_core.planfile import load_plan, save_plan
-from ftop_core.problem import Vehicle
-from ftop_core.scenario import paper_scenario
-from ftop_core.tour import tour_geometry, visit_order
-from ftop_core.trajectory import LineSegment
-from ftop_core.uncertainty import steady_state_peak
+from ftop_core.evaluation.baselines import linear_speeds, plan_baseline
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.gka import GkaInput, greedy_knockdown
+from ftop_core.planning.planfile import load_plan, save_plan
+from ftop_core.planning.problem import Vehicle
+from ftop_core.planning.tour import tour_geometry, visit_order
+from ftop_core.planning.trajectory import LineSegment
+from ftop_core.planning.uncertainty import steady_state_peak
 
 
 def problem(v_max=16.0, pois=12, seed=3, rate=1.0):
@@ -130,6 +130,6 @@ def test_unknown_method_is_rejected():
 
 
 def test_ftop_method_hands_over_to_the_planner():
-    pytest.importorskip("ftop_core.plan")
+    pytest.importorskip("ftop_core.planning.plan")
     plan = plan_baseline(problem(12.0, pois=5), "ftop")
     assert plan.method == "ftop"

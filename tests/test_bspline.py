@@ -1,4 +1,4 @@
-"""Tests of ftop_core.bspline against scipy.interpolate.BSpline (an independent implementation)."""
+"""Tests of ftop_core.planning.bspline against scipy.interpolate.BSpline."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.interpolate import BSpline
 
-from ftop_core import bspline
+from ftop_core.planning import bspline
 
 
 def _scipy_spline(c: np.ndarray, dt: float) -> BSpline:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ftop_core.uncertainty import steady_state_peak
+from ftop_core.planning.uncertainty import steady_state_peak
 
 FTOP = shutil.which("ftop", path=os.path.dirname(sys.executable)) or shutil.which("ftop")
 

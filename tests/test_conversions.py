@@ -9,12 +9,12 @@ import pytest
 from ftop_msgs.msg import PoiArray, PointOfInterest, TrajectorySegment
 from geometry_msgs.msg import Point
 
-from ftop_core.plan import plan
-from ftop_core.problem import ProblemError, Vehicle
-from ftop_core.region import Limits
-from ftop_core.scenario import paper_scenario
-from ftop_core.trajectory import LineSegment, SplineSegment, TrajectoryFormatError
-from ftop_core.transition import PrefixedTrajectory, State, plan_transition
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.plan import plan
+from ftop_core.planning.problem import ProblemError, Vehicle
+from ftop_core.planning.region import Limits
+from ftop_core.planning.trajectory import LineSegment, SplineSegment, TrajectoryFormatError
+from ftop_core.planning.transition import PrefixedTrajectory, State, plan_transition
 from ftop_ros.conversions import (
     markers_from_plan,
     ns_to_time,

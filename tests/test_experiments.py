@@ -5,8 +5,8 @@ import math
 
 import pytest
 
-from ftop_core import experiments
-from ftop_core.experiments import (
+from ftop_core.evaluation import experiments
+from ftop_core.evaluation.experiments import (
     ExperimentSettings,
     Row,
     aggregate,
@@ -17,7 +17,8 @@ from ftop_core.experiments import (
 
 
 def run_cli(argv):
-    from ftop_core import cli, sim_cli
+    from ftop_core import cli
+    from ftop_core.cli import simulation as sim_cli
 
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from ftop_core.gka import (
+from ftop_core.planning.gka import (
     GkaInput,
     free_observations,
     greedy_knockdown,
@@ -13,7 +13,7 @@ from ftop_core.gka import (
     optimal_observations,
     peak_variances,
 )
-from ftop_core.uncertainty import steady_state_peak
+from ftop_core.planning.uncertainty import steady_state_peak
 
 
 def random_case(rng, n=None):

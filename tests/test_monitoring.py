@@ -1,14 +1,14 @@
 import numpy as np
 import pytest
 
-from ftop_core.monitoring import (
+from ftop_core.evaluation.monitoring import (
     coverage_metrics,
     loop_offset,
     loop_windows,
     observed_mask,
     run_filter,
 )
-from ftop_core.uncertainty import periodic_pattern_peak, steady_state_peak
+from ftop_core.planning.uncertainty import periodic_pattern_peak, steady_state_peak
 
 
 def test_observed_mask_uses_the_xy_distance_with_the_boundary_included():

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from ftop_core.observability import INSIDE_TOLERANCE
-from ftop_core.plan import PlanOptions, plan
-from ftop_core.planfile import plan_from_dict, plan_to_dict
-from ftop_core.problem import Poi, Problem, Vehicle
-from ftop_core.region import InfeasibleRegion
-from ftop_core.scenario import paper_scenario
-from ftop_core.trajectory import Trajectory
-from ftop_core.uncertainty import steady_state_peak
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.observability import INSIDE_TOLERANCE
+from ftop_core.planning.plan import PlanOptions, plan
+from ftop_core.planning.planfile import plan_from_dict, plan_to_dict
+from ftop_core.planning.problem import Poi, Problem, Vehicle
+from ftop_core.planning.region import InfeasibleRegion
+from ftop_core.planning.trajectory import Trajectory
+from ftop_core.planning.uncertainty import steady_state_peak
 
 
 @pytest.fixture(scope="module")

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from ros_helpers import PythonChild, child_env, wait_for
 
-from ftop_core.observability import region_intervals, worst_phase_bound
-from ftop_core.problem import save_problem
-from ftop_core.scenario import paper_scenario
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.observability import region_intervals, worst_phase_bound
+from ftop_core.planning.problem import save_problem
 
 DISCOVERY_TIMEOUT = 20.0  # s; discovery of a late joiner takes up to ~3 s (more on 2 slow cores)
 PLAN_TIMEOUT = 60.0  # s; planning 80 POIs takes 1-3 s, slower on a loaded machine

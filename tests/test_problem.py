@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ftop_core.problem import (
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.problem import (
     ProblemError,
     dump_problem_yaml,
     load_problem,
@@ -14,7 +15,6 @@ from ftop_core.problem import (
     problem_to_dict,
     save_problem,
 )
-from ftop_core.scenario import paper_scenario
 
 GOOD = {
     "sampling": {"rate_hz": 1.0},

@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from ftop_core.quadrotor import (
+from ftop_core.planning.trajectory import LineSegment, Trajectory
+from ftop_core.simulation.quadrotor import (
     BASELINE_GAINS,
     FTOP_GAINS,
     PAPER_QUADROTOR,
@@ -11,7 +12,6 @@ from ftop_core.quadrotor import (
     QuadrotorParams,
     mixer_matrix,
 )
-from ftop_core.trajectory import LineSegment, Trajectory
 
 HOVER = np.array([[0.0, 0.0, 20.0]])
 ZERO = np.zeros((1, 3))

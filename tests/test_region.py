@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftop_core import bspline
-from ftop_core.region import (
+from ftop_core.planning import bspline
+from ftop_core.planning.region import (
     InfeasibleRegion,
     Limits,
     Region,
@@ -15,7 +15,7 @@ from ftop_core.region import (
     shortest_feasible_dwell,
     solve_region,
 )
-from ftop_core.socp import SocpStatus
+from ftop_core.planning.socp import SocpStatus
 
 R = 10.0
 A_MAX = 17.3
@@ -246,7 +246,7 @@ def test_input_validation():
 def test_infeasible_region_survives_pickling():
     import pickle
 
-    from ftop_core.region import InfeasibleRegion
+    from ftop_core.planning.region import InfeasibleRegion
 
     error = pickle.loads(pickle.dumps(InfeasibleRegion("p7", "too sharp")))
     assert isinstance(error, InfeasibleRegion)
@@ -275,7 +275,7 @@ def test_long_dwell_in_a_small_disc_is_feasible():
                                                    (8.0, 0.8, 3.0)])
 def test_quick_impossibility_check_agrees_with_the_socp(speed, radius, t_min):
     """When the braking argument says impossible, no SOCP duration >= t_min is feasible."""
-    from ftop_core.region import dwell_impossible_reason
+    from ftop_core.planning.region import dwell_impossible_reason
 
     region = Region("p", np.zeros(2), radius, np.array([-radius, 0.0]), np.array([speed, 0.0]),
                     np.array([radius, 0.0]), np.array([speed, 0.0]))
@@ -289,7 +289,7 @@ def test_quick_impossibility_check_agrees_with_the_socp(speed, radius, t_min):
 
 
 def test_quick_check_allows_a_region_that_the_socp_solves():
-    from ftop_core.region import dwell_impossible_reason
+    from ftop_core.planning.region import dwell_impossible_reason
 
     region = Region("p", np.zeros(2), 10.0, np.array([-10.0, 0.0]), np.array([16.0, 0.0]),
                     np.array([0.0, 10.0]), np.array([0.0, 16.0]))

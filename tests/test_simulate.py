@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from ftop_core.baselines import plan_baseline, polyline_plan
-from ftop_core.planfile import save_plan
-from ftop_core.problem import Poi, Problem, ProblemError, Vehicle, save_problem
-from ftop_core.quadrotor import ControllerGains
-from ftop_core.scenario import paper_scenario
-from ftop_core.simulate import FlightSpec, save_flight, simulate_batch, simulate_plan
-from ftop_core.tour import tour_geometry
-from ftop_core.uncertainty import steady_state_peak
+from ftop_core.evaluation.baselines import plan_baseline, polyline_plan
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.planfile import save_plan
+from ftop_core.planning.problem import Poi, Problem, ProblemError, Vehicle, save_problem
+from ftop_core.planning.tour import tour_geometry
+from ftop_core.planning.uncertainty import steady_state_peak
+from ftop_core.simulation.quadrotor import ControllerGains
+from ftop_core.simulation.simulate import FlightSpec, save_flight, simulate_batch, simulate_plan
 
 CONTRACT = {"coverage", "coverage_per_loop", "max_variance_last_loop", "max_xy_error",
             "loop_time", "diverged"}
@@ -93,7 +93,8 @@ def test_diverging_flights_are_stopped_and_reported_without_touching_the_others(
 
 
 def run_cli(argv, capsys=None):
-    from ftop_core import cli, sim_cli
+    from ftop_core import cli
+    from ftop_core.cli import simulation as sim_cli
 
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from ftop_core.socp import SocpSolver, SocpStatus, cone_violation, solve_socp
+from ftop_core.planning.socp import SocpSolver, SocpStatus, cone_violation, solve_socp
 
 
 def test_lp_with_known_solution():
@@ -71,7 +71,7 @@ def test_unbounded_is_not_reported_as_solved():
 
 
 def test_iteration_limit_maps_to_numerical_failure():
-    from ftop_core.socp import default_settings
+    from ftop_core.planning.socp import default_settings
 
     A = sp.csc_matrix(np.array([[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0]]))
     res = solve_socp(

@@ -1,4 +1,4 @@
-"""Tests for ftop_core.tour: visitation order (TSP over disc centres) and entry/exit geometry.
+"""Tests for ftop_core.planning.tour: visit order (TSP over disc centres), entry/exit geometry.
 
 References are independent of the code under test: brute-force enumeration of permutations for
 the Held-Karp reference, Held-Karp for the heuristic on small instances, the best of several much
@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ftop_core.tour import (
+from ftop_core.planning.tour import (
     TourGeometry,
     _LocalSearch,
     exact_tour,

@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from ftop_core.errors import PlanFormatError
-from ftop_core.planfile import load_plan
-from ftop_core.trajectory import LineSegment, SplineSegment, Trajectory, TrajectoryFormatError
+from ftop_core.planning.planfile import load_plan
+from ftop_core.planning.trajectory import (
+    LineSegment,
+    SplineSegment,
+    Trajectory,
+    TrajectoryFormatError,
+)
 
 
 def square_loop():
@@ -84,7 +89,7 @@ def test_corrupt_or_foreign_plan_files(tmp_path):
 
 
 def test_vectorised_sampler_matches_per_segment_b_spline_evaluation():
-    from ftop_core.bspline import evaluate
+    from ftop_core.planning.bspline import evaluate
 
     rng = np.random.default_rng(4)
     points = rng.normal(size=(12, 3)) * 5

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftop_core.bspline import boundary_state
-from ftop_core.plan import plan
-from ftop_core.region import Limits
-from ftop_core.scenario import paper_scenario
-from ftop_core.trajectory import LineSegment, SplineSegment, Trajectory
-from ftop_core.transition import (
+from ftop_core.evaluation.scenario import paper_scenario
+from ftop_core.planning.bspline import boundary_state
+from ftop_core.planning.plan import plan
+from ftop_core.planning.region import Limits
+from ftop_core.planning.trajectory import LineSegment, SplineSegment, Trajectory
+from ftop_core.planning.transition import (
     PrefixedTrajectory,
     State,
     TransitionError,

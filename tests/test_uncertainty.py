@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ftop_core.uncertainty import (
+from ftop_core.planning.uncertainty import (
     NonIntegerLoopError,
     loop_samples,
     periodic_pattern_peak,

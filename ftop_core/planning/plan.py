@@ -2,20 +2,20 @@
 
 ``plan(problem)``:
 
-1. Visit order: a TSP tour over the disc centres (:func:`ftop_core.tour.visit_order`), the
+1. Visit order: a TSP tour over the disc centres (:func:`ftop_core.planning.tour.visit_order`), the
    entry/exit points of every region and the straight links between them, flown at v_max
    with zero acceleration (Eq. 20-22).
 2. Observations: d_i from the exact steady-state bound (Sec. 4.1) with the links' travel time
    as the fixed part of the loop; the first run assumes no minimum dwell (as Alg. 1).
 3. Region trajectories: for each region, the shortest feasible dwell ``T_i >= d_i / f_s``
-   (:func:`ftop_core.region.shortest_feasible_dwell`, Eq. 30 and 34).
+   (:func:`ftop_core.planning.region.shortest_feasible_dwell`, Eq. 30 and 34).
 4. The observations are recomputed with the real dwells as minimum dwell times; 3-4 repeat
    until d is the same twice in a row (Sec. 5.2, last paragraph).
 5. The loop is stretched to a whole number of sampling periods by lengthening one region's
    dwell (the first region, by decreasing dwell, whose SOCP is feasible at the longer dwell),
    so that every loop samples at the same places and the bound is exact.
 6. The reported bound is computed from the trajectory itself over every sampling phase
-   (:mod:`ftop_core.observability`): it counts the observations of links that cross other
+   (:mod:`ftop_core.planning.observability`): it counts the observations of links that cross other
    regions too, so it equals what a Kalman filter fed by the planned positions converges to.
 
 The loop starts (t = 0) at the entry point of the first region of the visit order.
@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import PlanningError
+from ..errors import PlanningError
 from .gka import GkaInput, GkaResult, greedy_knockdown, optimal_observations
 from .observability import region_intervals, worst_phase_bound
 from .planfile import Plan

@@ -5,7 +5,7 @@ that period (Eq. 19). Positions are metres in the ENU frame of the problem, time
 from the loop start. Two segment kinds (Eq. 22):
 
 - :class:`LineSegment`: ``p(t) = start + velocity (t - t0)``; acceleration and jerk zero.
-- :class:`SplineSegment`: a uniform cubic B-spline (:mod:`ftop_core.bspline`) with
+- :class:`SplineSegment`: a uniform cubic B-spline (:mod:`ftop_core.planning.bspline`) with
   ``knot_spacing`` seconds between knots and ``M + 3`` control points for ``M`` intervals;
   ``duration = M * knot_spacing``.
 

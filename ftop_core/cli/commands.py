@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import PlanFormatError, PlanningError
-from .fileio import write_text_atomic
-from .planfile import Plan, save_plan
-from .problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
-from .scenario import PAPER_VEHICLE, paper_scenario
-from .uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
+from .. import __version__
+from ..errors import PlanFormatError, PlanningError
+from ..evaluation.scenario import PAPER_VEHICLE, paper_scenario
+from ..fileio import write_text_atomic
+from ..planning.planfile import Plan, save_plan
+from ..planning.problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
+from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
 
 __all__ = ["main"]
 
@@ -162,14 +162,14 @@ def _plan_for(
 ) -> Plan:
     """Plan with f-TOP or one of the baselines (all return the same Plan type)."""
     if method == "ftop":
-        from .plan import PlanOptions, plan
+        from ..planning.plan import PlanOptions, plan
 
         try:
             options = PlanOptions(observations=observations, cruise_fractions=cruise_fractions)
         except ValueError as error:
             raise CommandError(str(error)) from error
         return plan(problem, options)
-    from .baselines import plan_baseline
+    from ..evaluation.baselines import plan_baseline
 
     return plan_baseline(problem, method)
 
@@ -207,7 +207,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         rows = write_samples_csv(result, args.samples, args.dt)
         message += f"; {rows} samples -> {args.samples}"
     if args.plot:
-        from .plotting import plot_plan
+        from ..evaluation.plotting import plot_plan
 
         plot_plan(problem, result, args.plot)
         message += f"; plot -> {args.plot}"
@@ -282,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     planner.add_argument("--plot", help="PNG figure of the plan")
     planner.set_defaults(func=_cmd_plan)
 
-    from .sim_cli import register  # simulate, experiment
+    from .simulation import register  # simulate, experiment
 
     register(commands)
     return parser

@@ -27,7 +27,7 @@ from loop to loop): ``steady_state_peak(w, v, f_s, K = ceil(T f_s), d_i)`` with
 sampling phase (``inf`` when that is 0). For gka2019 these are GKA's own d_i and bound (its loop
 model gives the same K). ``observations`` holds these d_i.
 
-``plan_baseline(problem, "ftop")`` hands over to :func:`ftop_core.plan.plan`.
+``plan_baseline(problem, "ftop")`` hands over to :func:`ftop_core.planning.plan.plan`.
 """
 
 from __future__ import annotations
@@ -38,13 +38,13 @@ import time
 import numpy as np
 from scipy.optimize import linprog
 
-from .errors import PlanningError
-from .gka import GkaInput, greedy_knockdown
-from .planfile import Plan
-from .problem import Problem
-from .tour import TourGeometry, tour_geometry, visit_order
-from .trajectory import LineSegment, Trajectory
-from .uncertainty import steady_state_peak
+from ..errors import PlanningError
+from ..planning.gka import GkaInput, greedy_knockdown
+from ..planning.planfile import Plan
+from ..planning.problem import Problem
+from ..planning.tour import TourGeometry, tour_geometry, visit_order
+from ..planning.trajectory import LineSegment, Trajectory
+from ..planning.uncertainty import steady_state_peak
 
 __all__ = ["BASELINE_METHODS", "METHODS", "plan_baseline", "polyline_plan", "linear_speeds"]
 
@@ -200,7 +200,7 @@ def plan_baseline(problem: Problem, method: str) -> Plan:
         PlanningError: the planner failed.
     """
     if method == "ftop":
-        from .plan import plan  # lazy: the f-TOP planner is heavier
+        from ..planning.plan import plan  # lazy: the f-TOP planner is heavier
 
         return plan(problem)
     if method not in BASELINE_METHODS:

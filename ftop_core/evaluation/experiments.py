@@ -5,13 +5,13 @@
 1. Problems: ``paper_scenario(pois, seed=first_seed + trial)`` for every trial (the paper's
    setup: 450 m square, r = 10 m, w ~ U[0, 1), v = 40, f_s = 1 Hz).
 2. Plans: every row of :data:`TABLE1_ROWS` for every trial -- Constant, Linear and GKA 2019 at
-   v_max 10..18 m/s (:func:`ftop_core.baselines.plan_baseline`) and f-TOP at v_max 10..18 with
-   a_max 17.3 and 19.2 m/s^2 (:func:`ftop_core.plan.plan`); on request (``--methods
-   ...,ftop_cruise``) also f-TOP with the cruise-speed search (links flown at 1, 0.9, 0.8 or
-   0.7 v_max, the best bound wins). A planner failure is recorded in the row and never stops
-   the sweep. ``--jobs`` plans in parallel (multiprocessing).
+   v_max 10..18 m/s (:func:`ftop_core.evaluation.baselines.plan_baseline`) and f-TOP at
+   v_max 10..18 with a_max 17.3 and 19.2 m/s^2 (:func:`ftop_core.planning.plan.plan`); on
+   request (``--methods ...,ftop_cruise``) also f-TOP with the cruise-speed search (links
+   flown at 1, 0.9, 0.8 or 0.7 v_max, the best bound wins). A planner failure is recorded in
+   the row and never stops the sweep. ``--jobs`` plans in parallel (multiprocessing).
 3. Flights: all plans are flown for ``duration`` seconds (20 min) in ``jobs`` batches, each a
-   single vectorised :func:`ftop_core.simulate.simulate_batch` in its own process.
+   single vectorised :func:`ftop_core.simulation.simulate.simulate_batch` in its own process.
 4. Outputs in the output directory: ``results.csv`` (one row per flight), ``table1.md`` (the
    paper's columns), ``fig7.png`` (coverage and max covariance vs v_max per method) and
    ``summary.json`` (the command's settings, times and the aggregated rows).
@@ -43,13 +43,13 @@ from typing import Any
 
 import numpy as np
 
+from ..planning.plan import PlanOptions
+from ..planning.plan import plan as ftop_plan
+from ..planning.planfile import Plan
+from ..planning.problem import Problem, Vehicle
+from ..simulation.simulate import FlightSpec, simulate_batch
 from .baselines import BASELINE_METHODS, plan_baseline
-from .plan import PlanOptions
-from .plan import plan as ftop_plan
-from .planfile import Plan
-from .problem import Problem, Vehicle
 from .scenario import PAPER_VEHICLE, paper_scenario
-from .simulate import FlightSpec, simulate_batch
 
 __all__ = [
     "Row",

@@ -1,9 +1,9 @@
 """``ftop simulate`` and ``ftop experiment`` (registered into the ftop parser by ftop_core.cli).
 
 - ``ftop simulate problem.yaml plan.json [--duration 1200] -o flight.json [--plot flight.png]``
-  flies the plan (:func:`ftop_core.simulate.simulate_plan`) and writes the metrics.
+  flies the plan (:func:`ftop_core.simulation.simulate.simulate_plan`) and writes the metrics.
 - ``ftop experiment table1 [--trials 10] [--pois 80] [--jobs N] [--quick] -o results/`` runs the
-  paper's evaluation (:func:`ftop_core.experiments.run_table1`).
+  paper's evaluation (:func:`ftop_core.evaluation.experiments.run_table1`).
 
 Handlers return exit codes; bad input raises ``ftop_core.cli.CommandError`` (one-line error,
 exit status 2) -- a corrupt or foreign plan file included.
@@ -16,15 +16,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .errors import PlanFormatError
-from .planfile import load_plan
-from .problem import load_problem
+from ..errors import PlanFormatError
+from ..planning.planfile import load_plan
+from ..planning.problem import load_problem
 
 __all__ = ["register"]
 
 
 def _command_error(message: str) -> Exception:
-    from .cli import CommandError  # lazy: cli imports this module
+    from .commands import CommandError  # lazy: cli imports this module
 
     return CommandError(message)
 
@@ -62,8 +62,8 @@ def _speeds(text: str) -> tuple[float, ...]:
 
 
 def _methods(text: str) -> tuple[str, ...]:
-    from .baselines import METHODS
-    from .experiments import FTOP_METHODS
+    from ..evaluation.baselines import METHODS
+    from ..evaluation.experiments import FTOP_METHODS
 
     allowed = (*METHODS, *(m for m in FTOP_METHODS if m not in METHODS))
     values = tuple(x.strip() for x in text.split(",") if x.strip())
@@ -76,7 +76,7 @@ def _methods(text: str) -> tuple[str, ...]:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from .simulate import plot_flight, save_flight, simulate_plan
+    from ..simulation.simulate import plot_flight, save_flight, simulate_plan
 
     problem = load_problem(args.problem)
     try:
@@ -107,7 +107,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
-    from .experiments import ExperimentSettings, run_table1
+    from ..evaluation.experiments import ExperimentSettings, run_table1
 
     overrides: dict[str, Any] = {
         "trials": args.trials, "pois": args.pois, "duration": args.duration,

@@ -14,15 +14,15 @@ Structure of the result (:class:`PrefixedTrajectory`), with ``tau`` the time sin
 
 The transition (paper Sec. 5.1 machinery, Eq. 24-27): ``M`` knot intervals of ``dt = D / M``,
 control points ``c_0..c_{M+2}``. A state ``(p, v, a)`` at an end of a uniform cubic B-spline
-fixes the three control points there (the inverse of :func:`ftop_core.bspline.boundary_state`)::
+fixes the three control points there (the inverse of :func:`.bspline.boundary_state`)::
 
     c_1 = p - a dt^2 / 6,   c_0 = c_1 - v dt + a dt^2 / 2,   c_2 = c_1 + v dt + a dt^2 / 2
 
 (and likewise ``c_M, c_{M+1}, c_{M+2}`` from the target state). The free points
-``c_3..c_{M-1}`` come from a second-order cone program (:mod:`ftop_core.socp`): minimum jerk
+``c_3..c_{M-1}`` come from a second-order cone program (:mod:`.socp`): minimum jerk
 energy subject to every velocity, acceleration (and jerk) control point within
 ``v_max``, ``a_max`` (``j_max``), which by the convex-hull property bounds the curve at every
-``t`` (Eq. 32-33). Conditioning follows :mod:`ftop_core.region`: positions are translated and
+``t`` (Eq. 32-33). Conditioning follows :mod:`.region`: positions are translated and
 scaled, derivative control points are separate normalised variables tied by sparse links, and
 the control points fixed by the boundary states are checked directly instead of being handed to
 the solver as cones.
@@ -42,8 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import PlanningError
 from .bspline import derivative_control_points
-from .errors import PlanningError
 from .region import Limits
 from .socp import SocpStatus, solve_socp
 from .trajectory import Segment, SplineSegment, Trajectory, TrajectorySample
@@ -212,7 +212,7 @@ def rotate_loop(loop: Trajectory, segment_index: int) -> Trajectory:
 def boundary_points_for_state(state: State, knot_spacing: float) -> np.ndarray:
     """The three control points ``(3, 3)`` that give a cubic B-spline end the state ``state``.
 
-    Inverse of :func:`ftop_core.bspline.boundary_state` (same formulas at the start and at the
+    Inverse of :func:`.bspline.boundary_state` (same formulas at the start and at the
     end of a spline): ``c_1 = p - a dt^2/6``, ``c_0/c_2 = c_1 -/+ v dt + a dt^2/2``.
     """
     dt = float(knot_spacing)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .planfile import Plan
-from .problem import Problem
+from ..planning.planfile import Plan
+from ..planning.problem import Problem
 
 __all__ = ["plot_plan"]
 

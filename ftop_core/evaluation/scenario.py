@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import Poi, Problem, ProblemError, Vehicle
+from ..planning.problem import Poi, Problem, ProblemError, Vehicle
 
 __all__ = ["paper_scenario", "PAPER_VEHICLE"]
 

@@ -2,7 +2,7 @@
 
 Inside observation region ``i`` (a disc of centre ``centre`` and radius ``r`` in the x-y plane,
 metres, ENU) the trajectory is a uniform cubic B-spline with ``M`` knot intervals of
-``dt = T / M`` seconds and control points ``c_0..c_{M+2}`` (:mod:`ftop_core.bspline`).  The
+``dt = T / M`` seconds and control points ``c_0..c_{M+2}`` (:mod:`ftop_core.planning.bspline`).  The
 vehicle enters at ``p_in`` with velocity ``v_in`` and leaves at ``p_out`` with ``v_out``, both
 with zero acceleration (the links between regions are straight lines flown at constant velocity,
 Eq. 20-22, 28c).  Those boundary conditions fix ``c_0, c_1, c_2`` and ``c_M, c_{M+1}, c_{M+2}``::
@@ -53,9 +53,9 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from ftop_core.bspline import BEZIER_MATRIX, bezier_points, derivative_control_points
 from ftop_core.errors import PlanningError
-from ftop_core.socp import SocpSolver, SocpStatus
+from ftop_core.planning.bspline import BEZIER_MATRIX, bezier_points, derivative_control_points
+from ftop_core.planning.socp import SocpSolver, SocpStatus
 
 __all__ = [
     "DwellResult",

@@ -5,7 +5,7 @@ seconds) and one dwell per region. Region i is flown for ``max(min_dwell_i, d_i 
 seconds, where ``min_dwell_i`` is the shortest dwell the trajectory optimiser found feasible
 (0 on the first GKA run) and ``d_i`` the observations asked for. The loop is stretched to a
 whole number of samples, ``K = ceil(f_s (travel_time + sum_i max(min_dwell_i, d_i / f_s)))``, so
-that the bound of :func:`ftop_core.uncertainty.steady_state_peak` is exact. A dwell window of
+that the bound of :func:`.uncertainty.steady_state_peak` is exact. A dwell window of
 ``L`` seconds contains at least ``floor(L f_s)`` samples at every sampling phase, so the
 observations a region gets for free are ``d0_i = max(1, floor(min_dwell_i f_s))``.
 

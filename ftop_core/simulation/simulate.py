@@ -1,15 +1,15 @@
 """Flights of plans: the batched quadrotor simulation, the monitoring filter and the metrics.
 
 :func:`simulate_batch` advances many flights (methods x speeds x trials) together: the vehicle
-state of every flight lives in (B, ...) numpy arrays (:class:`ftop_core.quadrotor.
+state of every flight lives in (B, ...) numpy arrays (:class:`ftop_core.simulation.quadrotor.
 QuadrotorBatch`), the references are sampled from each plan's trajectory in chunks of
 ``chunk_seconds``, and every step is one vectorised controller + integrator update of all
 flights. Each flight starts on its reference at t = 0 (position, velocity and the attitude of
 the planned acceleration) and follows the periodic plan for ``duration`` seconds.
 
 At every sample instant ``t_k = (k + phase) / f_s`` (phase 0 by default) the flown position is
-recorded; after the flight the monitoring Kalman filter (:mod:`ftop_core.monitoring`) runs over
-those positions.
+recorded; after the flight the monitoring Kalman filter
+(:mod:`ftop_core.evaluation.monitoring`) runs over those positions.
 
 Divergence: every ``check_every`` steps a flight is tested; it *diverged* when its state is
 not finite, its x-y error to the plan exceeds ``divergence_error`` (100 m, the paper's
@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from .fileio import write_text_atomic
-from .monitoring import coverage_metrics, loop_offset, observed_mask, run_filter
-from .planfile import Plan
-from .problem import Problem
+from ..evaluation.monitoring import coverage_metrics, loop_offset, observed_mask, run_filter
+from ..fileio import write_text_atomic
+from ..planning.planfile import Plan
+from ..planning.problem import Problem
 from .quadrotor import (
     BASELINE_GAINS,
     FTOP_GAINS,

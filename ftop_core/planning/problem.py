@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .fileio import read_text, write_text_atomic
+from ..fileio import read_text, write_text_atomic
 
 __all__ = [
     "ProblemError",

@@ -8,7 +8,7 @@ plan.json (keys are a contract; more may be added)::
      "trajectory": {...}, "limits": {"v_max", "a_max", "j_max"}, "sampling_rate_hz": f_s,
      "stats": {...}}
 
-``trajectory`` is :meth:`ftop_core.trajectory.Trajectory.to_dict`; times are seconds from the
+``trajectory`` is :meth:`.trajectory.Trajectory.to_dict`; times are seconds from the
 loop start, positions metres ENU.
 """
 
@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import PlanFormatError
-from .fileio import read_text, write_text_atomic
+from ..errors import PlanFormatError
+from ..fileio import read_text, write_text_atomic
 from .trajectory import Trajectory, TrajectoryFormatError
 
 __all__ = ["Plan", "PLAN_FORMAT_VERSION", "plan_to_dict", "plan_from_dict", "save_plan",

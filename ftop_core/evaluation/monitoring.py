@@ -4,7 +4,7 @@ POIs are independent scalar random walks (Eq. 1-2), so the filter's covariance i
 every POI's variance evolves on its own (Eq. 11-12). At every sample instant ``t_k`` (``1/f_s``
 apart) each POI whose x-y distance to the *flown* position is at most its radius is observed
 (Eq. 10). Variance bookkeeping per sample k (the same convention as
-:mod:`ftop_core.uncertainty`)::
+:mod:`ftop_core.planning.uncertainty`)::
 
     prior_k     = posterior_{k-1} + w / f_s          (posterior_{-1} = initial, 100 w)
     posterior_k = prior_k v / (prior_k + v)  if observed at k, else prior_k
@@ -12,7 +12,7 @@ apart) each POI whose x-y distance to the *flown* position is at most its radius
 Between samples the variance grows linearly (Eq. 11), so its maximum over any time window is
 the largest prior at the samples inside it (or at the first sample after it). At the periodic
 steady state the largest prior over one loop is exactly
-:func:`ftop_core.uncertainty.periodic_pattern_peak` of the loop's observation pattern.
+:func:`ftop_core.planning.uncertainty.periodic_pattern_peak` of the loop's observation pattern.
 
 Loops. A loop window is ``[offset + j T, offset + (j + 1) T)`` with T the planned period; the
 offset puts window boundaries in the middle of the longest stretch of the plan without any

@@ -1,0 +1,1 @@
+"""Evaluation: baselines, the paper's scenarios, monitoring metrics, experiments and plots."""

@@ -1,0 +1,1 @@
+"""Simulation: the quadrotor model with its geometric controller, and flights of plans."""
