@@ -45,10 +45,13 @@ test: install
 	exit $$status
 
 # PYTHONSAFEPATH: `python -m` must not put the repository on sys.path, so that the tests import
-# the installed package (keep tests/ without __init__.py for the same reason).
+# the installed package (keep tests/ without __init__.py for the same reason). The tests run in
+# a private network namespace with only loopback where the machine allows it
+# (tests/in_private_netns.sh; FTOP_NO_NETNS=1 turns that off).
 pytest: install
 	@echo "== pytest"
-	PYTHONSAFEPATH=1 $(PY) -m pytest -p no:cacheprovider $(PYTEST_ARGS) $(TEST_PATHS)
+	PYTHONSAFEPATH=1 tests/in_private_netns.sh $(PY) -m pytest -p no:cacheprovider $(PYTEST_ARGS) \
+		$(TEST_PATHS)
 
 venv: $(STAMPS)/venv
 msgs: $(STAMPS)/msgs

@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
-__all__ = ["PlanningError", "PlanFormatError"]
+__all__ = ["PlanningError", "PlanCancelled", "PlanFormatError"]
 
 
 class PlanningError(ValueError):
     """The planner could not produce a trajectory; the message says which POI and why."""
+
+
+class PlanCancelled(PlanningError):
+    """Planning was stopped by its caller (a newer request came, or the process shuts down).
+
+    A progress callback raises it; nothing of the cancelled plan is returned.
+    """
 
 
 class PlanFormatError(ValueError):

@@ -224,3 +224,29 @@ def test_parallel_region_search_gives_the_same_plan():
     # the same SOCPs; only round-off differs (the reused solver workspace is not bit-identical)
     np.testing.assert_allclose(parallel.trajectory.sample(t).position,
                                serial.trajectory.sample(t).position, atol=1e-6)
+
+
+def test_progress_reports_stages_in_order_with_fractions_in_range():
+    problem = paper_scenario(pois=6, seed=4)
+    seen = []
+    plan(problem, PlanOptions(workers=1), progress=lambda stage, f: seen.append((stage, f)))
+    stages = [stage for stage, _ in seen]
+    assert stages[0] == "tour" and stages[-1] == "bound"
+    assert {"tour", "observations", "regions", "bound"} <= set(stages)
+    assert all(0.0 <= f <= 1.0 for _, f in seen)
+
+
+def test_a_raising_progress_callback_cancels_the_plan():
+    from ftop_core.errors import PlanCancelled
+
+    problem = paper_scenario(pois=6, seed=4)
+    calls = []
+
+    def cancel_in_regions(stage, fraction):
+        calls.append(stage)
+        if stage == "regions":
+            raise PlanCancelled("newer request")
+
+    with pytest.raises(PlanCancelled, match="newer request"):
+        plan(problem, PlanOptions(workers=1), progress=cancel_in_regions)
+    assert calls[-1] == "regions" and "bound" not in calls

@@ -29,6 +29,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -51,7 +52,17 @@ from .region import (
 from .tour import TourGeometry, tour_geometry, visit_order
 from .trajectory import LineSegment, SplineSegment, Trajectory
 
-__all__ = ["PlanOptions", "plan", "tour_regions"]
+__all__ = ["PlanOptions", "ProgressCallback", "plan", "tour_regions"]
+
+#: ``progress(stage, fraction)``: called by :func:`plan` as it works, with the stage name
+#: ("tour", "observations", "regions", "bound", ...) and the fraction of that stage done, in
+#: [0, 1]. It may raise (e.g. :class:`ftop_core.errors.PlanCancelled`) to stop the plan: the
+#: exception propagates out of :func:`plan` and nothing is returned.
+ProgressCallback = Callable[[str, float], None]
+
+
+def _no_progress(stage: str, fraction: float) -> None:
+    """The default progress callback: does nothing."""
 
 
 @dataclass(frozen=True)
@@ -132,8 +143,9 @@ class _RegionSolver:
     """Shortest feasible dwell per (region, observations), cached, with statistics."""
 
     def __init__(self, regions: list[Region], limits: Limits, rate: float,
-                 options: PlanOptions) -> None:
+                 options: PlanOptions, progress: ProgressCallback = _no_progress) -> None:
         self.regions, self.limits, self.rate, self.options = regions, limits, rate, options
+        self.progress = progress
         self.cache: dict[tuple[int, int], RegionSolution] = {}
         self.solves = 0
         self.solver_time = 0.0
@@ -178,8 +190,10 @@ class _RegionSolver:
                     raise error
                 self._store(key, result)
         else:
-            for key in missing:
+            for done, key in enumerate(missing):
+                self.progress("regions", done / len(missing))
                 self._store(key, self._search(key))
+        self.progress("regions", 1.0)
         self.search_time += time.perf_counter() - start
         return [self.cache[key] for key in keys]
 
@@ -270,17 +284,29 @@ def _build_trajectory(
     return Trajectory(period=period, segments=tuple(segments), dwell=dwell)
 
 
-def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
+def plan(
+    problem: Problem,
+    options: PlanOptions | None = None,
+    *,
+    progress: ProgressCallback | None = None,
+) -> Plan:
     """Plan a feasible periodic monitoring trajectory with minimum worst-case uncertainty.
+
+    ``progress`` (see :data:`ProgressCallback`) is told the stage and how far it is; raising
+    from it cancels the plan.
 
     Raises:
         InfeasibleRegion: a region has no feasible dwell (names the POI and the cause).
         PlanningError: any other reason the plan cannot be made.
+        Whatever ``progress`` raises (e.g. :class:`ftop_core.errors.PlanCancelled`).
     """
     options = options or PlanOptions()
+    report = progress or _no_progress
     started = time.perf_counter()
+    report("tour", 0.0)
     order = visit_order(problem.centres_xy, seed=options.tour_seed)
     geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+    report("tour", 1.0)
     tour_time = time.perf_counter() - started
     best: Plan | None = None
     failure: PlanningError | None = None
@@ -290,7 +316,7 @@ def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
         nonlocal best, failure
         speed = fraction * problem.vehicle.v_max
         try:
-            candidate = _plan_at_speed(problem, options, geometry, speed)
+            candidate = _plan_at_speed(problem, options, geometry, speed, report)
         except InfeasibleRegion as error:
             failure = failure or error
             tried.append({"cruise_speed": speed, "error": str(error)})
@@ -318,7 +344,8 @@ def plan(problem: Problem, options: PlanOptions | None = None) -> Plan:
 
 
 def _plan_at_speed(
-    problem: Problem, options: PlanOptions, geometry: TourGeometry, speed: float
+    problem: Problem, options: PlanOptions, geometry: TourGeometry, speed: float,
+    report: ProgressCallback = _no_progress,
 ) -> Plan:
     """One f-TOP plan with links flown at ``speed`` (m/s) and regions entered at that speed."""
     started = time.perf_counter()
@@ -331,9 +358,10 @@ def _plan_at_speed(
     v = problem.measurement_noise[order]
     travel = float(geometry.link_length.sum()) / speed
 
-    solver = _RegionSolver(regions, limits, rate, options)
+    solver = _RegionSolver(regions, limits, rate, options, report)
     gka_time = 0.0
     t0 = time.perf_counter()
+    report("observations", 0.0)
     result = _observations(GkaInput(w, v, rate, travel, np.zeros(len(regions))), options)
     gka_time += time.perf_counter() - t0
     d = result.observations
@@ -358,9 +386,11 @@ def _plan_at_speed(
     trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speed)
 
     t0 = time.perf_counter()
+    report("bound", 0.0)
     intervals = region_intervals(trajectory, geometry.centres, geometry.radii)
     peaks_visit, observed_visit = worst_phase_bound(intervals, w, v, rate, samples)
     bound_time = time.perf_counter() - t0
+    report("bound", 1.0)
 
     count = len(problem.pois)
     peaks = np.empty(count)

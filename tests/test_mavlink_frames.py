@@ -1,0 +1,69 @@
+"""ENU <-> NED: against the definition written out by hand, round trips, and yaw wrapping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from ftop_core.mavlink.frames import (
+    enu_to_ned,
+    ned_to_enu,
+    wrap_angle,
+    yaw_enu_to_ned,
+    yaw_ned_to_enu,
+    yaw_rate_enu_to_ned,
+    yaw_rate_ned_to_enu,
+)
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+def test_axes_map_as_the_reference_says():
+    # east 1, north 2, up 3 -> north 2, east 1, down -3
+    assert enu_to_ned((1.0, 2.0, 3.0)).tolist() == [2.0, 1.0, -3.0]
+    assert ned_to_enu((2.0, 1.0, -3.0)).tolist() == [1.0, 2.0, 3.0]
+
+
+@given(st.lists(st.tuples(finite, finite, finite), min_size=1, max_size=20))
+def test_vectors_round_trip_exactly(rows):
+    array = np.array(rows)
+    assert np.array_equal(ned_to_enu(enu_to_ned(array)), array)
+    assert enu_to_ned(array).shape == array.shape
+
+
+def test_headings_of_the_compass_points():
+    east, north = 0.0, math.pi / 2
+    assert math.isclose(yaw_enu_to_ned(north), 0.0, abs_tol=1e-15)  # nose north
+    assert math.isclose(yaw_enu_to_ned(east), math.pi / 2)  # nose east: 90 deg clockwise
+    assert math.isclose(yaw_enu_to_ned(math.pi), -math.pi / 2)  # nose west
+    assert math.isclose(yaw_ned_to_enu(math.pi), -math.pi / 2)  # nose south
+
+
+@given(st.floats(-50.0, 50.0))
+def test_yaw_round_trips_within_one_turn(yaw):
+    back = yaw_ned_to_enu(yaw_enu_to_ned(yaw))
+    assert -math.pi < back <= math.pi
+    assert math.isclose(math.cos(back), math.cos(yaw), abs_tol=1e-9)
+    assert math.isclose(math.sin(back), math.sin(yaw), abs_tol=1e-9)
+
+
+@given(st.floats(-1e3, 1e3))
+def test_wrap_angle_range(angle):
+    wrapped = wrap_angle(angle)
+    assert -math.pi < wrapped <= math.pi
+    assert math.isclose(math.sin(wrapped), math.sin(angle), abs_tol=1e-9)
+
+
+def test_yaw_rate_flips_sign():
+    assert yaw_rate_enu_to_ned(0.3) == -0.3
+    assert yaw_rate_ned_to_enu(yaw_rate_enu_to_ned(0.3)) == 0.3
+
+
+def test_heading_follows_the_velocity_in_both_frames():
+    velocity_enu = np.array([3.0, -4.0, 0.0])  # south-east
+    yaw_enu = math.atan2(velocity_enu[1], velocity_enu[0])
+    velocity_ned = enu_to_ned(velocity_enu)
+    assert math.isclose(yaw_enu_to_ned(yaw_enu), math.atan2(velocity_ned[1], velocity_ned[0]))
