@@ -22,6 +22,7 @@ set(ftop_msgs_interfaces
   "msg/TrajectorySegment.msg"
   "msg/Trajectory.msg"
   "msg/PlannerStatus.msg"
+  "msg/VehicleLimits.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}
