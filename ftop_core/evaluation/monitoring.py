@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..estimation.kalman import predict_variance, update_variance
+
 __all__ = [
     "FilterHistory",
     "observed_mask",
@@ -74,6 +76,8 @@ def run_filter(
 ) -> FilterHistory:
     """Variance of every POI at every sample, for an observation history (..., S, N).
 
+    The variance half of the project's one Kalman filter (:mod:`ftop_core.estimation.kalman`).
+
     Args:
         observed: booleans (..., S, N), sample k observes POI i.
         process_noise: (..., N) w_i per second.
@@ -84,16 +88,15 @@ def run_filter(
     obs = np.asarray(observed, dtype=bool)
     w = np.asarray(process_noise, dtype=float)
     v = np.broadcast_to(np.asarray(measurement_noise, dtype=float), w.shape)
-    q = w / float(sampling_rate)
     state = INITIAL_VARIANCE_FACTOR * w if initial is None else np.asarray(initial, dtype=float)
     state = np.broadcast_to(state, obs.shape[:-2] + obs.shape[-1:]).astype(float)
     samples = obs.shape[-2]
     prior = np.empty(obs.shape, dtype=float)
     posterior = np.empty(obs.shape, dtype=float)
     for k in range(samples):
-        p = state + q
+        p = predict_variance(state, w, sampling_rate)
         prior[..., k, :] = p
-        state = np.where(obs[..., k, :], p * v / (p + v), p)
+        state = update_variance(p, v, obs[..., k, :])
         posterior[..., k, :] = state
     return FilterHistory(prior=prior, posterior=posterior)
 
