@@ -14,6 +14,7 @@
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>nav_msgs</depend>
+  <depend>diagnostic_msgs</depend>
   <depend>visualization_msgs</depend>
   <depend>std_srvs</depend>
   <depend>builtin_interfaces</depend>

@@ -10,6 +10,8 @@ PACKAGE_NAME = "ftop_ros"
 CONSOLE_SCRIPTS = [
     "ftop = ftop_core.cli:main",
     "planner_node = ftop_ros.planner_node:main",
+    "estimator_node = ftop_ros.estimator_node:main",
+    "synthetic_field = ftop_ros.synthetic_field:main",
 ]
 
 setup(

@@ -23,6 +23,10 @@ set(ftop_msgs_interfaces
   "msg/Trajectory.msg"
   "msg/PlannerStatus.msg"
   "msg/VehicleLimits.msg"
+  "msg/PoiMeasurement.msg"
+  "msg/PoiEstimate.msg"
+  "msg/PoiEstimateArray.msg"
+  "msg/PoiValues.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

@@ -1,0 +1,422 @@
+"""estimator_node: the per-POI Kalman filter of every POI, kept current from the vehicle's pose.
+
+The filter, the sample instants, the pose interpolation, the measurement matching and the
+checks against the plan are ftop_core code (:class:`ftop_core.estimation.estimator.
+PoiEstimator`); this node feeds it ROS messages and the node clock, and publishes what it says.
+
+Sample instants are ``t_k = ceil(k 1e9 / f_s)`` ns on the node clock (``use_sim_time`` works).
+At each instant every POI is predicted by ``w_i / f_s``; a POI whose region contains the
+vehicle's position at that instant (interpolated between poses; x-y distance <= radius, as the
+planner counts it) is observed: its variance is updated, and its mean too when a measurement for
+that POI and instant arrived. An instant is processed once poses on both sides of it arrived and
+``measurement_wait_s`` has passed, or ``pose_timeout_s`` after it without a later pose (then
+without a position: nothing observed), and never again.
+
+Interfaces (relative names, so a namespace per vehicle works; QoS per topic):
+
+- subscribes ``pose`` (geometry_msgs/PoseStamped, ENU in ``frame_id``; BEST_EFFORT depth 100,
+  matches reliable and best-effort publishers), or ``odom`` (nav_msgs/Odometry) instead when
+  ``use_odom`` is true; ``pois`` (ftop_msgs/PoiArray; RELIABLE, VOLATILE, depth 10);
+  ``measurements`` (ftop_msgs/PoiMeasurement; RELIABLE, VOLATILE, depth 100); ``trajectory``
+  (ftop_msgs/Trajectory from planner_node; RELIABLE, TRANSIENT_LOCAL, depth 1) for the bound,
+  the revisit times and the loop windows.
+- publishes ``estimates`` (ftop_msgs/PoiEstimateArray, one per processed instant) and
+  ``max_variance`` (std_msgs/Float64: the largest prior variance at that instant), RELIABLE,
+  VOLATILE, depth 100; ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, absolute as is the ROS
+  convention; status names start with this node's fully qualified name) every
+  ``diagnostics_period_s`` and at once when a check changes level: ``<node>: inputs`` (bad-input
+  counts per kind), ``<node>: revisit`` (POIs not observed for longer than their planned
+  revisit time plus ``revisit_margin_s``), ``<node>: variance`` (POIs whose prior variance
+  exceeds the planner's bound times ``1 + variance_margin``).
+
+POIs come from ``problem_file`` (the planner's problem YAML) or ``pois``, whichever came last; a
+new set keeps the state of every id that survives. The node's ``sampling_rate_hz`` wins over the
+file's sampling section, as in planner_node (a difference is logged); a trajectory planned for
+another rate is reported on ``/diagnostics``.
+
+Bad input (non-finite, out-of-order or future poses, wrong frame_id, clock jumps, unknown POI
+ids, measurements without a pose, invalid POI sets or trajectories, ...) is dropped, logged
+once per kind and counted on ``/diagnostics``; the node stays up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+try:
+    from ftop_msgs.msg import PoiArray, PoiEstimateArray, PoiMeasurement
+    from ftop_msgs.msg import Trajectory as TrajectoryMsg
+except ModuleNotFoundError as missing:  # pragma: no cover - a half-built colcon workspace
+    raise ModuleNotFoundError(
+        f"{missing}: the interface package ftop_msgs (msg_defs/) is not built; in a colcon "
+        "workspace build both packages: colcon build --base-paths src/ftop src/ftop/msg_defs"
+    ) from missing
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64, Header
+
+from ftop_core.estimation.estimator import (
+    INPUT_ISSUE_KINDS,
+    EstimatorSettings,
+    InstantEstimate,
+    PlanCheck,
+    PoiEstimator,
+)
+from ftop_core.estimation.sampling import Issue, SamplerSettings, seconds_to_ns
+from ftop_core.evaluation.monitoring import INITIAL_VARIANCE_FACTOR
+from ftop_core.planning.problem import Problem, ProblemError
+from ftop_ros.conversions import ns_to_time, time_to_ns
+from ftop_ros.estimation_io import (
+    DATA_QOS,
+    DIAGNOSTICS_TOPIC,
+    LATCHED_QOS,
+    POI_QOS,
+    POSE_QOS,
+    IssueLog,
+    declare_parameters,
+    estimates_to_msg,
+    float_range,
+    load_pois_file,
+    planned_monitoring_from_msg,
+    poi_models,
+    position_of,
+    problem_of_poi_array,
+    spin_node,
+    status,
+)
+
+__all__ = ["EstimatorNode", "PARAMETERS", "main", "settings_from_parameters"]
+
+NODE_NAME = "estimator_node"
+
+
+# name -> (default, description, range or None, read_only)
+PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
+    "frame_id": ("map", "Frame of the POIs and poses (ENU); poses in another frame are "
+                 "rejected.", None, True),
+    "problem_file": ("", "Problem YAML (the planner's format): its POIs are estimated from "
+                     "start-up and whenever this is set. Empty: wait for `pois`.", None, False),
+    "sampling_rate_hz": (1.0, "Sampling rate f_s of the POI observations, Hz (wins over the "
+                         "problem file, as in planner_node).", float_range(0.001, 1000.0),
+                         False),
+    "initial_variance_factor": (INITIAL_VARIANCE_FACTOR, "Initial variance of a POI = this "
+                                "times its process noise w (the simulator's 100 w).",
+                                float_range(1e-9, 1e12), False),
+    "initial_mean": (0.0, "Initial mean of every POI.", float_range(-1e12, 1e12), False),
+    "use_odom": (False, "Read positions from `odom` (nav_msgs/Odometry) instead of `pose` "
+                 "(geometry_msgs/PoseStamped).", None, True),
+    "measurement_wait_s": (0.1, "An instant is processed no earlier than this after it, s, so "
+                           "that its measurements can arrive (0 without measurements).",
+                           float_range(0.0, 60.0), False),
+    "measurement_tolerance_s": (0.01, "Largest distance of a measurement's stamp to its sample "
+                                "instant, s (below half a sample period).",
+                                float_range(0.0, 500.0), False),
+    "pose_timeout_s": (0.5, "An instant without a pose after it is processed without a position "
+                       "(nothing observed) this long after it, s.", float_range(0.0, 3600.0),
+                       False),
+    "max_pose_gap_s": (1.0, "Largest time between the two poses an instant's position is "
+                       "interpolated from, s.", float_range(1e-6, 3600.0), False),
+    "future_tolerance_s": (0.2, "Poses and measurements stamped more than this ahead of the "
+                           "node clock are rejected, s.", float_range(0.0, 3600.0), False),
+    "clock_jump_threshold_s": (10.0, "A forward step of the node clock larger than this, s, is "
+                               "reported as a clock jump.", float_range(0.001, 1e9), False),
+    "variance_margin": (0.05, "A POI is reported when its prior variance exceeds the planner's "
+                        "bound times (1 + this).", float_range(0.0, 1e6), False),
+    "revisit_margin_s": (2.0, "A POI is reported when not observed for longer than its planned "
+                         "revisit time plus this, s.", float_range(0.0, 1e9), False),
+    "bound_grace_loops": (1.0, "Loops after a trajectory's loop start before variances are "
+                          "checked against its bound.", float_range(0.0, 1e6), False),
+    "check_period_s": (0.02, "Period of the timer that processes due instants, s (node clock).",
+                       float_range(0.001, 10.0), False),
+    "diagnostics_period_s": (1.0, "Period of /diagnostics, s (node clock).",
+                             float_range(0.01, 3600.0), False),
+}
+
+
+def settings_from_parameters(values: Mapping[str, Any]) -> EstimatorSettings:
+    """Validate parameter values with the core's own types; ValueError says why not."""
+    for name, (default, _, _, _) in PARAMETERS.items():
+        value = values[name]
+        if isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{name}: expected a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name}: must be finite, got {value!r}")
+    if not values["frame_id"]:
+        raise ValueError("frame_id: must not be empty")
+    rate = float(values["sampling_rate_hz"])
+    try:
+        sampler = SamplerSettings(
+            sampling_rate=rate,
+            wait_ns=seconds_to_ns(values["measurement_wait_s"]),
+            pose_timeout_ns=seconds_to_ns(values["pose_timeout_s"]),
+            max_pose_gap_ns=seconds_to_ns(values["max_pose_gap_s"]),
+            future_tolerance_ns=seconds_to_ns(values["future_tolerance_s"]),
+            jump_threshold_ns=seconds_to_ns(values["clock_jump_threshold_s"]),
+        )
+        return EstimatorSettings(
+            sampler=sampler,
+            initial_variance_factor=float(values["initial_variance_factor"]),
+            initial_mean=float(values["initial_mean"]),
+            measurement_tolerance_ns=seconds_to_ns(values["measurement_tolerance_s"]),
+            variance_margin=float(values["variance_margin"]),
+            revisit_margin_ns=seconds_to_ns(values["revisit_margin_s"]),
+            bound_grace_loops=float(values["bound_grace_loops"]),
+        )
+    except ValueError as error:
+        raise ValueError(f"{error} (sampling_rate_hz = {rate:g})") from error
+
+
+class EstimatorNode(Node):
+    """ROS face of :class:`ftop_core.estimation.estimator.PoiEstimator` (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        startup_errors = declare_parameters(self, PARAMETERS)
+        self._issues = IssueLog(self.get_logger().warning, INPUT_ISSUE_KINDS)
+        try:
+            settings = settings_from_parameters(self._parameter_values())
+        except ValueError as error:
+            startup_errors.append(str(error))
+            settings = settings_from_parameters({n: s[0] for n, s in PARAMETERS.items()})
+        if startup_errors:
+            self.get_logger().error("invalid parameters at start-up (defaults used): "
+                                    + "; ".join(startup_errors))
+        self._settings = settings
+        self._frame_id = str(self.get_parameter("frame_id").value)
+        self._core = PoiEstimator(settings)
+        self._loaded_files: dict[str, Problem] = {}
+        self._published_instants = 0
+        self._poses = 0
+        self._measurements_used = 0
+        self._last_check = PlanCheck(0)
+        self._levels: tuple[bytes, bytes] = (DiagnosticStatus.OK, DiagnosticStatus.OK)
+        self._last_result: InstantEstimate | None = None
+
+        self._estimates_pub = self.create_publisher(PoiEstimateArray, "estimates", DATA_QOS)
+        self._max_variance_pub = self.create_publisher(Float64, "max_variance", DATA_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                      DATA_QOS)
+        if self.get_parameter("use_odom").value:
+            self.create_subscription(Odometry, "odom", self._on_pose, POSE_QOS)
+        else:
+            self.create_subscription(PoseStamped, "pose", self._on_pose, POSE_QOS)
+        self.create_subscription(PoiArray, "pois", self._on_pois, POI_QOS)
+        self.create_subscription(PoiMeasurement, "measurements", self._on_measurement, DATA_QOS)
+        self.create_subscription(TrajectoryMsg, "trajectory", self._on_trajectory, LATCHED_QOS)
+        self._timer = self.create_timer(float(self.get_parameter("check_period_s").value),
+                                        self._advance)
+        self._diagnostics_timer = self.create_timer(
+            float(self.get_parameter("diagnostics_period_s").value), self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        path = str(self.get_parameter("problem_file").value)
+        if path:
+            try:
+                problem = load_pois_file(self, path, settings.sampler.sampling_rate)
+            except ProblemError as error:
+                self._issues.report(Issue("pois_invalid", f"problem_file: {error}"))
+            else:
+                self._set_pois(problem, f"problem_file {path}")
+        else:
+            self.get_logger().info("waiting for POIs (set problem_file or publish on `pois`)")
+
+    # ------------------------------------------------------------------------------ parameters
+
+    def _parameter_values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update({p.name: p.value for p in changes if p.name in PARAMETERS})
+        return values
+
+    def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+        """Reject invalid values with a reason (types and ranges are checked by rclpy first)."""
+        try:
+            settings = settings_from_parameters(self._parameter_values(changes))
+            for change in changes:
+                if change.name == "problem_file" and change.value:
+                    self._loaded_files[change.value] = load_pois_file(
+                        self, change.value, settings.sampler.sampling_rate)
+        except (ValueError, ProblemError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, changes: list[Parameter]) -> None:
+        self._settings = settings_from_parameters(self._parameter_values())
+        self._core.set_settings(self._settings)
+        names = {p.name for p in changes}
+        if "check_period_s" in names:
+            self._timer.cancel()
+            self._timer = self.create_timer(float(self.get_parameter("check_period_s").value),
+                                            self._advance)
+        if "diagnostics_period_s" in names:
+            self._diagnostics_timer.cancel()
+            self._diagnostics_timer = self.create_timer(
+                float(self.get_parameter("diagnostics_period_s").value),
+                self._publish_diagnostics)
+        path = str(self.get_parameter("problem_file").value)
+        if "problem_file" in names and path:
+            problem = self._loaded_files.pop(path, None) or load_pois_file(
+                self, path, self._settings.sampler.sampling_rate)
+            self._set_pois(problem, f"problem_file {path}")
+
+    # --------------------------------------------------------------------------------- inputs
+
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _set_pois(self, problem: Problem, source: str) -> None:
+        before = set(self._core.ids)
+        self._core.set_pois(poi_models(problem))
+        after = set(self._core.ids)
+        self.get_logger().info(
+            f"{len(after)} POIs from {source} ({len(after & before)} kept their state, "
+            f"{len(after - before)} new, {len(before - after)} removed)"
+        )
+
+    def _on_pois(self, message: PoiArray) -> None:
+        try:
+            problem = problem_of_poi_array(message, self._frame_id)
+        except (ProblemError, ValueError) as error:
+            self._issues.report(Issue("pois_invalid", f"rejected PoiArray: {error}"))
+            return
+        self._set_pois(problem, "`pois`")
+
+    def _on_pose(self, message: PoseStamped | Odometry) -> None:
+        stamp_ns, frame, position = position_of(message)
+        if frame != self._frame_id:
+            self._issues.report(Issue("pose_wrong_frame",
+                                      f"pose in frame '{frame}', expected '{self._frame_id}'"))
+            return
+        issue = self._core.add_pose(stamp_ns, position, self._now())
+        self._issues.report(issue)
+        if issue is None:
+            self._poses += 1
+            self._advance(timeouts=False)
+
+    def _on_measurement(self, message: PoiMeasurement) -> None:
+        self._issues.report(self._core.add_measurement(
+            message.poi_id, time_to_ns(message.header.stamp), float(message.value), self._now()
+        ))
+
+    def _on_trajectory(self, message: TrajectoryMsg) -> None:
+        try:
+            if message.header.frame_id not in ("", self._frame_id):
+                raise ValueError(f"frame_id '{message.header.frame_id}' is not "
+                                 f"'{self._frame_id}'")
+            plan = planned_monitoring_from_msg(message)
+        except ValueError as error:
+            self._issues.report(Issue("trajectory_invalid",
+                                      f"trajectory {message.trajectory_id} ignored: {error}"))
+            return
+        rate = self._settings.sampler.sampling_rate
+        if abs(plan.sampling_rate - rate) > 1e-9 * rate:
+            self._issues.report(Issue(
+                "trajectory_sampling_rate",
+                f"trajectory {plan.trajectory_id} was planned for {plan.sampling_rate:g} Hz, "
+                f"the estimator samples at {rate:g} Hz: its bound does not apply",
+            ))
+        self._core.set_plan(plan)
+        self.get_logger().info(
+            f"trajectory {plan.trajectory_id}: loop {plan.period:g} s from "
+            f"{plan.origin_ns / 1e9:.3f} s, bounds for {len(plan.peak_variance)} POIs"
+        )
+
+    # ----------------------------------------------------------------------------- processing
+
+    def _advance(self, timeouts: bool = True) -> None:
+        results, issues = self._core.advance(self._now(), timeouts)
+        self._issues.extend(issues)
+        rate = self._settings.sampler.sampling_rate
+        for result in results:
+            self._measurements_used += int(result.measured.sum())
+            self._estimates_pub.publish(
+                estimates_to_msg(result, frame_id=self._frame_id, sampling_rate=rate))
+            self._max_variance_pub.publish(Float64(data=result.max_variance))
+            self._published_instants += 1
+            self._last_check = result.check
+            self._last_result = result
+        if results:
+            levels = (_level(self._last_check.overdue), _level(self._last_check.over_bound))
+            if levels != self._levels:
+                self._levels = levels
+                self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        name = self.get_fully_qualified_name()
+        hardware = self.get_namespace()
+        new = self._issues.new_since_last_call()
+        counts = dict(self._issues.counts)
+        inputs = status(
+            DiagnosticStatus.WARN if new else DiagnosticStatus.OK, f"{name}: inputs",
+            ("bad input since the last report: "
+             + ", ".join(f"{kind} x{n}" for kind, n in sorted(new.items()))) if new else
+            "inputs ok", hardware,
+            {**counts, "poses_accepted": self._poses, "instants_processed":
+             self._published_instants, "measurements_used": self._measurements_used},
+        )
+        check = self._last_check
+        if check.trajectory_id == 0:
+            revisit = status(DiagnosticStatus.OK, f"{name}: revisit",
+                             "no trajectory: revisit times not checked", hardware, {})
+            variance = status(DiagnosticStatus.OK, f"{name}: variance",
+                              "no trajectory: variances not checked against a bound", hardware,
+                              self._summary())
+        else:
+            revisit = status(
+                _level(check.overdue), f"{name}: revisit",
+                (f"{len(check.overdue)} POI(s) not observed for longer than their planned "
+                 "revisit time: " + ", ".join(f"{poi} {late:.1f} s > {planned:.1f} s"
+                                              for poi, late, planned in check.overdue[:10]))
+                if check.overdue else
+                f"every POI revisited in time (trajectory {check.trajectory_id})",
+                hardware,
+                {poi: f"{late:.3f} s since observed, planned revisit {planned:.3f} s"
+                 for poi, late, planned in check.overdue},
+            )
+            variance = status(
+                _level(check.over_bound), f"{name}: variance",
+                (f"{len(check.over_bound)} POI(s) above the planner's bound: "
+                 + ", ".join(f"{poi} {value:.4g} > {bound:.4g}"
+                             for poi, value, bound in check.over_bound[:10]))
+                if check.over_bound else (
+                    f"every variance within the bound (trajectory {check.trajectory_id})"
+                    if check.variance_checked else
+                    f"trajectory {check.trajectory_id}: bound not checked yet "
+                    "(bound_grace_loops)"),
+                hardware,
+                {**self._summary(), **{poi: f"prior variance {value:.6g}, bound {bound:.6g}"
+                                       for poi, value, bound in check.over_bound}},
+            )
+        self._diagnostics_pub.publish(DiagnosticArray(
+            header=Header(stamp=ns_to_time(max(self._now(), 0))),
+            status=[inputs, revisit, variance],
+        ))
+
+    def _summary(self) -> dict[str, object]:
+        result = self._last_result
+        return {
+            "pois": len(self._core.ids),
+            "sampling_rate_hz": self._settings.sampler.sampling_rate,
+            "max_variance": result.max_variance if result is not None else math.nan,
+            "last_instant_s": f"{result.stamp_ns / 1e9:.3f}" if result is not None else "none",
+        }
+
+
+def _level(items: Sequence[object]) -> bytes:
+    return DiagnosticStatus.WARN if items else DiagnosticStatus.OK
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run ftop_ros estimator_node``: init, spin, clean shutdown."""
+    spin_node(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,263 @@
+"""synthetic_field: a simulated phenomenon at the POIs, measured where the vehicle flies.
+
+Every POI's value is an independent Gaussian random walk with the POI's process noise w_i
+(Eq. 1-2; :class:`ftop_core.estimation.field.RandomWalkField`, seeded by ``seed``). At every
+sample instant (the estimator's grid ``t_k = ceil(k 1e9 / f_s)`` ns on the node clock, so
+``use_sim_time`` works) the value moves by ``N(0, w_i / f_s)``; when the vehicle's position at
+that instant (interpolated between poses, x-y distance <= radius) is inside a POI's region, a
+measurement ``value + N(0, v_i)`` stamped with the instant is published. The ground truth of
+every POI is published at every instant on a separate topic, for tests and plots.
+
+An instant is processed once a pose stamped at or after it arrived, or ``pose_timeout_s`` after
+it without one (then nothing is measured at it), and never again; the same rules and checks as
+estimator_node (:mod:`ftop_core.estimation.sampling`). Same seed, same pose stream, same
+instants: same values and measurements.
+
+Interfaces (relative names):
+
+- subscribes ``pose`` (geometry_msgs/PoseStamped, BEST_EFFORT depth 100) or ``odom``
+  (nav_msgs/Odometry) when ``use_odom``; ``pois`` (ftop_msgs/PoiArray, RELIABLE depth 10).
+- publishes ``measurements`` (ftop_msgs/PoiMeasurement) and ``field_truth``
+  (ftop_msgs/PoiValues), RELIABLE, VOLATILE, depth 100; ``/diagnostics`` (bad-input counts).
+
+A new POI set keeps the value of every surviving id; new ids draw an initial value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+try:
+    from ftop_msgs.msg import PoiArray, PoiMeasurement, PoiValues
+except ModuleNotFoundError as missing:  # pragma: no cover - a half-built colcon workspace
+    raise ModuleNotFoundError(
+        f"{missing}: the interface package ftop_msgs (msg_defs/) is not built; in a colcon "
+        "workspace build both packages: colcon build --base-paths src/ftop src/ftop/msg_defs"
+    ) from missing
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Header
+
+from ftop_core.estimation.field import RandomWalkField
+from ftop_core.estimation.sampling import InstantSampler, Issue, SamplerSettings, seconds_to_ns
+from ftop_core.evaluation.monitoring import INITIAL_VARIANCE_FACTOR, observed_mask
+from ftop_core.planning.problem import Problem, ProblemError
+from ftop_ros.conversions import ns_to_time
+from ftop_ros.estimation_io import (
+    DATA_QOS,
+    DIAGNOSTICS_TOPIC,
+    POI_QOS,
+    POSE_QOS,
+    IssueLog,
+    declare_parameters,
+    float_range,
+    integer_range,
+    load_pois_file,
+    measurement_msg,
+    position_of,
+    problem_of_poi_array,
+    spin_node,
+    status,
+    values_msg,
+)
+
+__all__ = ["SyntheticFieldNode", "PARAMETERS", "main"]
+
+NODE_NAME = "synthetic_field"
+
+#: Kinds of bad input this node counts.
+FIELD_ISSUE_KINDS = (
+    "pose_not_finite", "pose_out_of_order", "pose_from_future", "pose_wrong_frame",
+    "clock_not_started", "clock_jump_backward", "clock_jump_forward", "pois_invalid",
+)
+
+# name -> (default, description, range or None, read_only)
+PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
+    "frame_id": ("map", "Frame of the POIs and poses (ENU).", None, True),
+    "problem_file": ("", "Problem YAML (the planner's format) with the POIs; empty: wait for "
+                     "`pois`.", None, False),
+    "sampling_rate_hz": (1.0, "Sampling rate f_s, Hz (wins over the problem file).",
+                         float_range(0.001, 1000.0), False),
+    "seed": (0, "Seed of the random generator.", integer_range(0, 2**31 - 1), True),
+    "initial_mean": (0.0, "Mean of the initial values.", float_range(-1e12, 1e12), True),
+    "initial_variance_factor": (INITIAL_VARIANCE_FACTOR, "Variance of a POI's initial value = "
+                                "this times its w (the estimator's initial variance).",
+                                float_range(0.0, 1e12), True),
+    "use_odom": (False, "Read positions from `odom` instead of `pose`.", None, True),
+    "pose_timeout_s": (0.5, "An instant without a pose after it is processed without a "
+                       "position (no measurement) this long after it, s.",
+                       float_range(0.0, 3600.0), False),
+    "max_pose_gap_s": (1.0, "Largest time between the two poses a position is interpolated "
+                       "from, s.", float_range(1e-6, 3600.0), False),
+    "future_tolerance_s": (0.2, "Poses stamped more than this ahead of the node clock are "
+                           "rejected, s.", float_range(0.0, 3600.0), False),
+    "clock_jump_threshold_s": (10.0, "A forward clock step larger than this is reported, s.",
+                               float_range(0.001, 1e9), False),
+    "check_period_s": (0.02, "Period of the timer that processes due instants, s.",
+                       float_range(0.001, 10.0), True),
+}
+
+
+def sampler_settings(values: Mapping[str, Any]) -> SamplerSettings:
+    """Validated timing rules (ValueError says why not)."""
+    return SamplerSettings(
+        sampling_rate=float(values["sampling_rate_hz"]),
+        wait_ns=0,
+        pose_timeout_ns=seconds_to_ns(values["pose_timeout_s"]),
+        max_pose_gap_ns=seconds_to_ns(values["max_pose_gap_s"]),
+        future_tolerance_ns=seconds_to_ns(values["future_tolerance_s"]),
+        jump_threshold_ns=seconds_to_ns(values["clock_jump_threshold_s"]),
+    )
+
+
+class SyntheticFieldNode(Node):
+    """ROS face of :class:`ftop_core.estimation.field.RandomWalkField` (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        errors = declare_parameters(self, PARAMETERS)
+        if errors:
+            self.get_logger().error("invalid parameters at start-up (defaults used): "
+                                    + "; ".join(errors))
+        self._issues = IssueLog(self.get_logger().warning, FIELD_ISSUE_KINDS)
+        self._frame_id = str(self.get_parameter("frame_id").value)
+        self._sampler = InstantSampler(sampler_settings(self._values()))
+        self._field: RandomWalkField | None = None
+        self._problem: Problem | None = None
+        self._seed = int(self.get_parameter("seed").value)
+        self._measurements = 0
+        self._measurement_pub = self.create_publisher(PoiMeasurement, "measurements", DATA_QOS)
+        self._truth_pub = self.create_publisher(PoiValues, "field_truth", DATA_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                      DATA_QOS)
+        if self.get_parameter("use_odom").value:
+            self.create_subscription(Odometry, "odom", self._on_pose, POSE_QOS)
+        else:
+            self.create_subscription(PoseStamped, "pose", self._on_pose, POSE_QOS)
+        self.create_subscription(PoiArray, "pois", self._on_pois, POI_QOS)
+        self.create_timer(float(self.get_parameter("check_period_s").value), self._advance)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+        self._load_file()
+
+    def _values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update({p.name: p.value for p in changes if p.name in PARAMETERS})
+        return values
+
+    def _validate(self, changes: list[Parameter]) -> SetParametersResult:
+        try:
+            values = self._values(changes)
+            sampler_settings(values)
+            if any(p.name == "problem_file" and p.value for p in changes):
+                load_pois_file(self, values["problem_file"], float(values["sampling_rate_hz"]))
+        except (ValueError, ProblemError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, changes: list[Parameter]) -> None:
+        settings = sampler_settings(self._values())
+        if settings.sampling_rate != self._sampler.settings.sampling_rate:
+            sampler = InstantSampler(settings)
+            sampler.track = self._sampler.track
+            sampler.restore_clock(self._sampler)
+            self._sampler = sampler
+            if self._field is not None:
+                self._field.sampling_rate = settings.sampling_rate
+        else:
+            self._sampler.settings = settings
+        if any(p.name == "problem_file" for p in changes):
+            self._load_file()
+
+    def _load_file(self) -> None:
+        path = str(self.get_parameter("problem_file").value)
+        if not path:
+            return
+        try:
+            problem = load_pois_file(self, path, self._sampler.settings.sampling_rate)
+        except ProblemError as error:
+            self._issues.report(Issue("pois_invalid", f"problem_file: {error}"))
+            return
+        self._set_problem(problem)
+
+    def _set_problem(self, problem: Problem) -> None:
+        factor = float(self.get_parameter("initial_variance_factor").value)
+        w, v = problem.process_noise, problem.measurement_noise
+        if self._field is None:
+            self._field = RandomWalkField(
+                problem.ids, w, v, self._sampler.settings.sampling_rate, self._seed,
+                float(self.get_parameter("initial_mean").value), factor * w)
+        else:
+            self._field.set_pois(problem.ids, w, v, factor * w)
+        self._problem = problem
+        self.get_logger().info(f"field of {len(problem.pois)} POIs (seed {self._seed})")
+
+    def _on_pois(self, message: PoiArray) -> None:
+        try:
+            problem = problem_of_poi_array(message, self._frame_id)
+        except (ProblemError, ValueError) as error:
+            self._issues.report(Issue("pois_invalid", f"rejected PoiArray: {error}"))
+            return
+        self._set_problem(problem)
+
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _on_pose(self, message: PoseStamped | Odometry) -> None:
+        stamp_ns, frame, position = position_of(message)
+        if frame != self._frame_id:
+            self._issues.report(Issue("pose_wrong_frame",
+                                      f"pose in frame '{frame}', expected '{self._frame_id}'"))
+            return
+        issue = self._sampler.add_pose(stamp_ns, position, self._now())
+        self._issues.report(issue)
+        if issue is None:
+            self._advance(timeouts=False)
+
+    def _advance(self, timeouts: bool = True) -> None:
+        instants, issues = self._sampler.ready(self._now(), timeouts)
+        self._issues.extend(issues)
+        field, problem = self._field, self._problem
+        if field is None or problem is None:
+            return
+        for instant in instants:
+            truth = field.advance(instant.skipped)
+            if instant.position is not None:
+                observed = observed_mask(instant.position, problem.centres_xy, problem.radii)
+            else:
+                observed = [False] * len(field.ids)
+            measured = field.measure(observed)
+            for i in [i for i, seen in enumerate(observed) if seen]:
+                self._measurement_pub.publish(
+                    measurement_msg(field.ids[i], instant.stamp_ns, measured[i]))
+                self._measurements += 1
+            self._truth_pub.publish(values_msg(field.ids, instant.stamp_ns, truth))
+
+    def _publish_diagnostics(self) -> None:
+        new = self._issues.new_since_last_call()
+        self._diagnostics_pub.publish(DiagnosticArray(
+            header=Header(stamp=ns_to_time(max(self._now(), 0))),
+            status=[status(
+                DiagnosticStatus.WARN if new else DiagnosticStatus.OK,
+                f"{self.get_fully_qualified_name()}: inputs",
+                ("bad input since the last report: "
+                 + ", ".join(f"{k} x{n}" for k, n in sorted(new.items()))) if new else
+                "inputs ok", self.get_namespace(),
+                {**dict(self._issues.counts), "measurements_published": self._measurements},
+            )],
+        ))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run ftop_ros synthetic_field``: init, spin, clean shutdown."""
+    spin_node(SyntheticFieldNode, args)
+
+
+if __name__ == "__main__":
+    main()
