@@ -381,9 +381,8 @@ def test_variances_match_an_independent_filter_hover_converges_and_set_changes_k
 
 
 def test_flying_the_plan_with_the_synthetic_field_consistent_and_at_the_bound(world, tmp_path):
-    from ftop_ros.conversions import trajectory_to_msg
-
     from ftop_core.planning.transition import PrefixedTrajectory
+    from ftop_ros.conversions import trajectory_to_msg
 
     rate = 2.0
     problem = paper_scenario(5, seed=1, size=200.0, sampling_rate=rate)
@@ -524,3 +523,202 @@ def test_flying_the_plan_with_the_synthetic_field_consistent_and_at_the_bound(wo
     assert int(values["measurements_used"]) == len(measured)
     assert all(values[kind] == "0" for kind in ("measurement_late", "measurement_without_pose",
                                                 "measurement_outside_region"))
+
+
+def test_bad_inputs_are_dropped_logged_once_counted_and_never_fatal(world, tmp_path):
+    from builtin_interfaces.msg import Time
+    from ftop_msgs.msg import PoiArray, PoiMeasurement
+    from ftop_msgs.msg import Trajectory as TrajectoryMsg
+    from std_msgs.msg import Header
+
+    from ftop_core.planning.transition import PrefixedTrajectory
+    from ftop_ros.conversions import poi_array_from_problem, trajectory_to_msg
+
+    problem = three_pois()
+    path = tmp_path / "three.yaml"
+    save_problem(problem, path)
+    child = start_node("estimator_node", f"problem_file:={path}", "measurement_wait_s:=0.0",
+                       "pose_timeout_s:=3.0", "future_tolerance_s:=5.0",
+                       "clock_jump_threshold_s:=30.0", "diagnostics_period_s:=0.5")
+    hover = (2.0, 1.0, 20.0)  # inside a
+    clock = {"now": T0}
+
+    def advance(seconds: float, poses: bool = True) -> None:
+        """The clock in 0.1 s steps, with a hovering pose at each step if ``poses``."""
+        for _ in range(round(seconds * 10)):
+            clock["now"] += S // 10
+            world.clock(clock["now"])
+            if poses:
+                world.pose(clock["now"], hover, record=False)
+            world.spin(0.005)
+
+    def counts() -> dict[str, int]:
+        statuses = [s for _, s in world.diagnostics_from("estimator_node")
+                    if s.name.endswith("inputs")]
+        return {kv.key: int(kv.value) for kv in statuses[-1].values} if statuses else {}
+
+    def wait_counts(expected: dict[str, int], poses: bool = True) -> None:
+        wait_for(lambda: all(counts().get(k, 0) >= n for k, n in expected.items()),
+                 ROUND_TIMEOUT, step=lambda: advance(0.5, poses),
+                 what=f"diagnostics counting {expected}")
+
+    def measurement(poi_id: str, stamp_ns: int, value: float = 1.0) -> PoiMeasurement:
+        stamp = Time(sec=stamp_ns // S, nanosec=stamp_ns % S)
+        return PoiMeasurement(poi_id=poi_id, value=value, header=Header(stamp=stamp))
+
+    try:
+        world.handshake("estimator_node")
+        world.wait(lambda: world.measurement_pub.get_subscription_count() > 0
+                   and world.pois_pub.get_subscription_count() > 0
+                   and world.trajectory_pub.get_subscription_count() > 0,
+                   "the estimator's subscriptions", DISCOVERY_TIMEOUT)
+        world.pose(T0, hover, record=False)
+        advance(3.0)
+        now = clock["now"]
+        expected = {}
+        # poses: not finite, out of order, from the future, in the wrong frame
+        for stamp, position, frame in ((now + 1, (math.nan, 0.0, 20.0), "map"),
+                                       (now + 2, (0.0, math.inf, 20.0), "map"),
+                                       (now + 3, (0.0, 0.0, -math.inf), "map"),
+                                       (T0 + S, hover, "map"), (T0, hover, "map"),
+                                       (now + 100 * S, hover, "map"),
+                                       (now + 101 * S, hover, "map"),
+                                       (now + 4, hover, "odom"), (now + 5, hover, "")):
+            world.pose(stamp, position, frame=frame, record=False)
+        expected.update(pose_not_finite=3, pose_out_of_order=2, pose_from_future=2,
+                        pose_wrong_frame=2)
+        # measurements: unknown POI, not finite, off an instant, late, from the future, a
+        # duplicate, outside the region (b, while hovering in a)
+        next_instant = (now // S + 2) * S
+        for message in (measurement("nope", next_instant), measurement("nope", next_instant),
+                        measurement("a", next_instant, math.nan),
+                        measurement("a", next_instant + 300_000_000),
+                        measurement("a", T0 + S), measurement("a", now + 60 * S),
+                        measurement("a", next_instant), measurement("a", next_instant, 2.0),
+                        measurement("b", next_instant)):
+            world.measurement_pub.publish(message)
+        expected.update(measurement_unknown_poi=2, measurement_not_finite=1,
+                        measurement_off_instant=1, measurement_late=1,
+                        measurement_from_future=1, measurement_duplicate=1)
+        # POI sets and trajectories that are invalid
+        bad_pois = poi_array_from_problem(problem)
+        bad_pois.pois[1].id = bad_pois.pois[0].id
+        world.pois_pub.publish(bad_pois)
+        world.pois_pub.publish(PoiArray())
+        world.trajectory_pub.publish(TrajectoryMsg(trajectory_id=9, period=-1.0))
+        other = paper_scenario(3, seed=1, size=150.0, sampling_rate=2.0)
+        other_plan = plan(other, PlanOptions(workers=1))
+        world.trajectory_pub.publish(trajectory_to_msg(  # valid, but planned for 2 Hz
+            PrefixedTrajectory(loop=other_plan.trajectory), other_plan, trajectory_id=10,
+            start_ns=now, stamp_ns=now))
+        expected.update(pois_invalid=2, trajectory_invalid=1, trajectory_sampling_rate=1)
+        wait_counts({**expected, "measurement_outside_region": 1})
+
+        # measurements for instants the pose stream does not cover (it stops)
+        now = clock["now"]
+        for offset in (1, 2):
+            world.measurement_pub.publish(measurement("a", (now // S + offset) * S))
+        wait_counts({"measurement_without_pose": 2}, poses=False)
+        expected.update(measurement_without_pose=2, measurement_outside_region=1)
+
+        # the clock jumps back 50 s (a simulation restarted), then 100 s ahead
+        clock["now"] -= 50 * S
+        wait_counts({"clock_jump_backward": 1}, poses=False)
+        resumed = clock["now"]
+        world.wait(lambda: (advance(0.5), world.estimates[-1].position_valid and _stamp(
+            world.estimates[-1].header.stamp) > resumed)[1], "estimates after the jump back")
+        clock["now"] += 100 * S
+        wait_counts({"clock_jump_forward": 1})
+        expected.update(clock_jump_backward=1, clock_jump_forward=1)
+        jumped = clock["now"]
+        world.wait(lambda: (advance(0.5), world.estimates[-1].position_valid and _stamp(
+            world.estimates[-1].header.stamp) > jumped)[1], "estimates after the jump ahead")
+        final = counts()
+        assert child.alive(), child.describe()
+    finally:
+        child.stop()
+
+    for kind, count in expected.items():
+        assert final[kind] == count, (kind, final[kind], count)
+        assert logged(child, f"{kind}:") == 1, (kind, child.describe())
+    assert final["measurements_used"] >= 1  # the first one of the duplicate pair
+    # c is never observed: its variance grew by w / f_s at every instant, jumps included
+    c = [m.estimates[2] for m in world.estimates]
+    growth = np.diff([e.prior_variance for e in c])
+    np.testing.assert_allclose(growth, 0.9, rtol=1e-9)
+    assert all(m.samples_covered == 1 for m in world.estimates)
+    assert any(not m.position_valid for m in world.estimates)  # the instants without a pose
+
+
+def test_odom_input_parameters_and_a_clean_exit(world, tmp_path):
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    problem = three_pois()
+    path = tmp_path / "three.yaml"
+    save_problem(problem, path)
+    child = start_node("estimator_node", f"problem_file:={path}", "use_odom:=true",
+                       "measurement_wait_s:=0.0", "pose_timeout_s:=30.0",
+                       "future_tolerance_s:=30.0", "clock_jump_threshold_s:=60.0")
+    parameters = AsyncParameterClient(world.node, "estimator_node")
+
+    def set_parameters(**values):
+        future = parameters.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        world.executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done(), f"no answer to set_parameters {values}"
+        return future.result().results
+
+    def odom(t_ns, position, frame="map"):
+        message = world.Odometry()
+        message.header.stamp = Time(sec=t_ns // S, nanosec=t_ns % S)
+        message.header.frame_id = frame
+        message.child_frame_id = "base_link"
+        message.pose.pose.position.x, message.pose.pose.position.y = position[:2]
+        message.pose.pose.position.z = position[2]
+        message.pose.pose.orientation.w = 1.0
+        world.odom_pub.publish(message)
+
+    try:
+        world.wait(lambda: world.odom_pub.get_subscription_count() > 0, "the odom subscription",
+                   DISCOVERY_TIMEOUT)
+        world.handshake("estimator_node", subscribers=0)
+        inside_c = (3.0, 58.0, 20.0)
+        for tenth in range(0, 51):
+            t = T0 + tenth * S // 10
+            world.clock(t)
+            odom(t, inside_c)
+            world.pose(t, (0.0, 0.0, 20.0), record=False)  # `pose` is not read with use_odom
+            world.spin(0.005)
+        world.wait(lambda: len(world.estimates) >= 6, "estimates from odom (1000-1005 s)")
+        assert all(m.position_valid and (m.position.x, m.position.y) == inside_c[:2]
+                   for m in world.estimates)
+        assert world.estimates[-1].estimates[2].observations_current_loop == 6  # c, not a
+        assert world.estimates[-1].estimates[0].observations_current_loop == 0
+
+        assert parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
+        for values, reason in (({"measurement_tolerance_s": 0.6}, "half a sample period"),
+                               ({"sampling_rate_hz": 0.0}, "range"),
+                               ({"sampling_rate_hz": "fast"}, "type"),
+                               ({"frame_id": "odom"}, "read-only"),
+                               ({"problem_file": "/nonexistent/problem.yaml"}, "cannot read"),
+                               ({"initial_variance_factor": math.nan}, "")):
+            result = set_parameters(**values)[0]
+            assert not result.successful, values
+            assert reason in result.reason.lower() or reason in result.reason, result.reason
+        assert set_parameters(sampling_rate_hz=4.0)[0].successful
+        seen = len(world.estimates)
+        for tenth in range(51, 81):
+            t = T0 + tenth * S // 10
+            world.clock(t)
+            odom(t, inside_c)
+            world.spin(0.005)
+        world.wait(lambda: len(world.estimates) > seen + 8, "estimates at the new rate")
+        assert world.estimates[-1].sampling_rate == 4.0
+        stamps = [_stamp(m.header.stamp) for m in world.estimates[seen:]]
+        assert set(np.diff(stamps)) == {S // 4}
+        assert child.alive(), child.describe()
+        child.process.send_signal(signal.SIGINT)
+        assert child.wait(timeout=15.0) == 0, child.describe()
+    finally:
+        child.stop()
