@@ -132,7 +132,9 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                          "revisit time plus this, s.", float_range(0.0, 1e9), False),
     "bound_grace_loops": (1.0, "Loops after a trajectory's loop start before variances are "
                           "checked against its bound.", float_range(0.0, 1e6), False),
-    "check_period_s": (0.02, "Period of the timer that processes due instants, s (node clock).",
+    "check_period_s": (0.1, "Period of the timer that gives up on instants whose pose after "
+                       "them is late (pose_timeout_s), s (node clock); a pose processes the "
+                       "instants it covers at once.",
                        float_range(0.001, 10.0), False),
     "diagnostics_period_s": (1.0, "Period of /diagnostics, s (node clock).",
                              float_range(0.01, 3600.0), False),

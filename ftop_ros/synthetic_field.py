@@ -98,7 +98,9 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                            "rejected, s.", float_range(0.0, 3600.0), False),
     "clock_jump_threshold_s": (10.0, "A forward clock step larger than this is reported, s.",
                                float_range(0.001, 1e9), False),
-    "check_period_s": (0.02, "Period of the timer that processes due instants, s.",
+    "check_period_s": (0.1, "Period of the timer that gives up on instants whose pose after "
+                       "them is late (pose_timeout_s), s; a pose processes the instants it "
+                       "covers at once.",
                        float_range(0.001, 10.0), True),
 }
 

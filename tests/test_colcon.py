@@ -77,11 +77,12 @@ def test_colcon_build_installs_both_packages_where_ros2_run_looks(workspace):
         timeout=BUILD_TIMEOUT,
     )
     install = workspace / "install"
-    for executable in ("planner_node", "ftop"):
+    for executable in ("planner_node", "estimator_node", "synthetic_field", "ftop"):
         path = install / "ftop_ros" / "lib" / "ftop_ros" / executable
         assert path.is_file() and path.stat().st_mode & 0o111, path
     share = install / "ftop_ros" / "share" / "ftop_ros"
     for relative in ("package.xml", "config/planner.yaml", "launch/planner.launch.py",
+                     "config/estimator.yaml", "launch/estimator.launch.py",
                      "config/scenarios/paper_80.yaml"):
         assert (share / relative).is_file(), relative
     index = install / "ftop_ros" / "share" / "ament_index" / "resource_index" / "packages"

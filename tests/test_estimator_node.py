@@ -43,8 +43,11 @@ def executable(name: str) -> str:
     return path
 
 
-def start_node(name: str, *parameters: str) -> PythonChild:
-    command = [executable(name), "--ros-args", "-p", "use_sim_time:=true"]
+def start_node(name: str, *parameters: str, params_file: Path | None = None) -> PythonChild:
+    command = [executable(name), "--ros-args"]
+    if params_file is not None:  # before every -p: rcl lets -p win only if they all follow it
+        command += ["--params-file", str(params_file)]
+    command += ["-p", "use_sim_time:=true"]
     for parameter in parameters:
         command += ["-p", parameter]
     return PythonChild.from_command(command, env=child_env()).start()
@@ -658,9 +661,13 @@ def test_odom_input_parameters_and_a_clean_exit(world, tmp_path):
     problem = three_pois()
     path = tmp_path / "three.yaml"
     save_problem(problem, path)
+    from ament_index_python.packages import get_package_share_directory
+
+    shipped = Path(get_package_share_directory("ftop_ros")) / "config" / "estimator.yaml"
     child = start_node("estimator_node", f"problem_file:={path}", "use_odom:=true",
                        "measurement_wait_s:=0.0", "pose_timeout_s:=30.0",
-                       "future_tolerance_s:=30.0", "clock_jump_threshold_s:=60.0")
+                       "future_tolerance_s:=30.0", "clock_jump_threshold_s:=60.0",
+                       params_file=shipped)
     parameters = AsyncParameterClient(world.node, "estimator_node")
 
     def set_parameters(**values):
@@ -697,6 +704,12 @@ def test_odom_input_parameters_and_a_clean_exit(world, tmp_path):
         assert world.estimates[-1].estimates[0].observations_current_loop == 0
 
         assert parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
+        assert not logged(child, "invalid parameters"), child.describe()  # the shipped file
+        future = parameters.get_parameters(["use_odom", "pose_timeout_s", "check_period_s"])
+        world.executor.spin_until_future_complete(future, timeout_sec=10.0)
+        odom_value, timeout, check = future.result().values
+        assert odom_value.bool_value and timeout.double_value == 30.0  # -p wins over the file
+        assert check.double_value == 0.1
         for values, reason in (({"measurement_tolerance_s": 0.6}, "half a sample period"),
                                ({"sampling_rate_hz": 0.0}, "range"),
                                ({"sampling_rate_hz": "fast"}, "type"),
