@@ -337,6 +337,8 @@ class EstimatorNode(Node):
         self._issues.extend(issues)
         rate = self._settings.sampler.sampling_rate
         for result in results:
+            if not result.ids:
+                continue  # no POIs yet: the grid advances, nothing to publish
             self._measurements_used += int(result.measured.sum())
             self._estimates_pub.publish(
                 estimates_to_msg(result, frame_id=self._frame_id, sampling_rate=rate))
