@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from consistency import nees_check, nis_check
 from ros_helpers import PythonChild, child_env, wait_for
 
+from ftop_core.evaluation.consistency import nees_check, nis_check
 from ftop_core.evaluation.scenario import paper_scenario
 from ftop_core.planning.observability import observed_pattern, region_intervals
 from ftop_core.planning.plan import PlanOptions, plan

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from consistency import nees_check, nis_check
 from scipy.stats import chi2
 
 from ftop_core.estimation.field import RandomWalkField, simulate_field
 from ftop_core.estimation.kalman import KalmanState, kalman_step
+from ftop_core.evaluation.consistency import nees_check, nis_check
 
 
 def test_same_seed_same_field_other_seed_other_field():

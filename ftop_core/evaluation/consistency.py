@@ -1,4 +1,6 @@
-"""Chi-square consistency tests of a scalar Kalman filter against the truth (for tests).
+"""Chi-square consistency tests of the per-POI Kalman filter against the truth.
+
+Used by the estimator tests and by the demo's mission report.
 
 NEES (normalised estimation error squared). For POI i at instant k, ``z = (x - m) / sqrt(P)``
 with x the truth, m and P the posterior mean and variance. If the filter is consistent, each z
@@ -38,6 +40,7 @@ class ChiSquareCheck:
 
     @property
     def passed(self) -> bool:
+        """True when the statistic lies inside the interval."""
         return self.lower <= self.statistic <= self.upper
 
     @property
@@ -46,13 +49,21 @@ class ChiSquareCheck:
         return self.statistic / self.terms
 
     def __str__(self) -> str:
+        """One line: statistic, terms, mean and interval."""
         return (f"{self.statistic:.1f} over {self.terms} terms (mean {self.mean:.3f}), "
                 f"{self.confidence:.0%} interval [{self.lower:.1f}, {self.upper:.1f}] "
                 f"= {self.scale:.3f} chi2({self.dof:.1f})")
 
 
-def nees_check(truth, mean, variance, contraction, confidence=0.99) -> ChiSquareCheck:
-    """NEES over arrays (K, N): truth, posterior mean and variance, contraction a_k (module)."""
+def nees_check(
+    truth: np.ndarray, mean: np.ndarray, variance: np.ndarray, contraction: np.ndarray,
+    confidence: float = 0.99,
+) -> ChiSquareCheck:
+    """NEES over arrays (K, N): truth, posterior mean and variance, contraction a_k (module).
+
+    ``contraction`` is ``1 - gain`` at a measured instant (``posterior / prior`` variance) and
+    1 otherwise.
+    """
     truth, mean, variance, a = (np.asarray(x, dtype=float) for x in
                                 (truth, mean, variance, contraction))
     statistic = float(np.sum((truth - mean) ** 2 / variance))
@@ -69,7 +80,9 @@ def nees_check(truth, mean, variance, contraction, confidence=0.99) -> ChiSquare
                           scale * chi2.ppf(1 - alpha / 2, dof), confidence)
 
 
-def nis_check(innovations, innovation_variances, confidence=0.99) -> ChiSquareCheck:
+def nis_check(
+    innovations: np.ndarray, innovation_variances: np.ndarray, confidence: float = 0.99
+) -> ChiSquareCheck:
     """NIS over all measurements: exact chi2(M)."""
     nu = np.asarray(innovations, dtype=float)
     s = np.asarray(innovation_variances, dtype=float)
