@@ -13,13 +13,17 @@ YAML format (keys are a contract; unknown keys are rejected)::
          measurement_noise: 40.0}
 
 Loading validates everything before returning; on any error a :class:`ProblemError` names the
-field (and the POI) and nothing is returned half-loaded.
+field (and the POI) and nothing is returned half-loaded. Files are read by
+:func:`ftop_core.yamlio.read_yaml_file` (bounded size, depth, alias expansion and time; YAML 1.2
+numbers such as ``1e-3``; duplicate keys refused), and an error in a file starts with
+``<file>:<line>:`` where a line applies.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +32,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ..fileio import read_text, write_text_atomic
+from ..fileio import write_text_atomic
+from ..yamlio import YamlLimits, read_yaml_file, reads_back_as_string, short_repr
 
 __all__ = [
     "ProblemError",
@@ -47,6 +52,9 @@ SAMPLING_KEYS = ("rate_hz",)
 VEHICLE_KEYS = ("v_max", "a_max", "altitude", "j_max")
 VEHICLE_REQUIRED = ("v_max", "a_max", "altitude")
 POI_KEYS = ("id", "position", "radius", "process_noise", "measurement_noise")
+
+#: Bounds of a problem file: 4 MiB is some 40 000 POIs; parsing it takes seconds.
+PROBLEM_FILE_LIMITS = YamlLimits(max_bytes=4 * 1024 * 1024, max_depth=32, max_nodes=1_000_000)
 
 
 class ProblemError(ValueError):
@@ -127,27 +135,48 @@ class Problem:
 def _check_keys(section: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
     for key in section:
         if key not in allowed:
-            close = difflib.get_close_matches(str(key), allowed, n=1)
+            close = difflib.get_close_matches(str(key)[:100], allowed, n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise ProblemError(
-                f"{where}: unknown key '{key}'{hint}; allowed keys: {', '.join(allowed)}"
+                f"{where}: unknown key {short_repr(str(key))}{hint}; "
+                f"allowed keys: {', '.join(allowed)}"
             )
+
+
+def _kind(value: Any) -> str:
+    """What a value is, for messages: ``null``, ``a list``, ``text 'abc'``, ``the number 3``."""
+    if value is None:
+        return "null (nothing)"
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    if isinstance(value, str):
+        return f"text {short_repr(value)}"
+    if isinstance(value, bool):
+        return f"{value}".lower()
+    if isinstance(value, (int, float)):
+        return f"the number {short_repr(value)}"
+    return type(value).__name__
 
 
 def _mapping(value: Any, where: str) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
-        raise ProblemError(f"{where}: expected a mapping, got {type(value).__name__}")
+        raise ProblemError(f"{where}: expected a mapping, got {_kind(value)}")
     return value
 
 
 def _number(value: Any, where: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ProblemError(f"{where}: expected a number, got {value!r}")
-    number = float(value)
+        raise ProblemError(f"{where}: expected a number, got {_kind(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise ProblemError(f"{where}: out of range, got {short_repr(value)}") from None
     if not math.isfinite(number):
-        raise ProblemError(f"{where}: must be finite, got {value!r}")
+        raise ProblemError(f"{where}: must be finite, got {short_repr(value)}")
     if positive and number <= 0:
-        raise ProblemError(f"{where}: must be > 0, got {value!r}")
+        raise ProblemError(f"{where}: must be > 0, got {short_repr(value)}")
     return number
 
 
@@ -155,21 +184,23 @@ def _poi(raw: Any, index: int) -> Poi:
     where = f"pois[{index}]"
     entry = _mapping(raw, where)
     if "id" in entry and isinstance(entry["id"], (str, int)) and not isinstance(entry["id"], bool):
-        where = f"pois[{index}] (id '{entry['id']}')"
+        where = f"pois[{index}] (id {short_repr(str(entry['id']))})"
     _check_keys(entry, POI_KEYS, where)
     for key in POI_KEYS:
         if key not in entry:
             raise ProblemError(f"{where}: missing key '{key}'")
     raw_id = entry["id"]
     if isinstance(raw_id, bool) or not isinstance(raw_id, (str, int)) or str(raw_id) == "":
-        raise ProblemError(f"{where}.id: expected a non-empty string, got {raw_id!r}")
+        raise ProblemError(f"{where}.id: expected a non-empty string, got {_kind(raw_id)}")
     position = entry["position"]
     if (
         not isinstance(position, Sequence)
         or isinstance(position, (str, bytes))
         or len(position) != 3
     ):
-        raise ProblemError(f"{where}.position: expected [x, y, z] in metres, got {position!r}")
+        raise ProblemError(
+            f"{where}.position: expected [x, y, z] in metres, got {short_repr(position)}"
+        )
     xyz = tuple(_number(c, f"{where}.position[{k}]") for k, c in enumerate(position))
     return Poi(
         id=str(raw_id),
@@ -183,21 +214,44 @@ def _poi(raw: Any, index: int) -> Poi:
 
 
 def _check_overlaps(pois: Sequence[Poi]) -> None:
-    """Regions are discs in x-y; two may touch but not overlap (Sec. 6.1)."""
+    """Regions are discs in x-y; two may touch but not overlap (Sec. 6.1).
+
+    Every overlapping pair is found from its larger disc: a disc of radius r_j overlaps one of
+    radius r_i <= r_j only if their centres are closer than 2 r_j, so one k-d tree query of
+    radius 2 r_j per centre finds all candidates. That is O(N log N) time and O(N) memory for
+    discs that do not overlap (an N x N distance matrix would need gigabytes for a large file).
+    The first overlapping pair in file order is reported.
+    """
     if len(pois) < 2:
         return
-    xy = np.array([p.position[:2] for p in pois])
-    radii = np.array([p.radius for p in pois])
-    distance = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    reach = radii[:, None] + radii[None, :]
+    from scipy.spatial import cKDTree
+
+    xy = np.array([p.position[:2] for p in pois], dtype=float)
+    radii = np.array([p.radius for p in pois], dtype=float)
+    # work in units of the largest coordinate or radius: squared distances cannot overflow
+    scale = max(float(np.max(np.abs(xy))), float(np.max(radii)), 1e-300)
+    xy_s, radii_s = xy / scale, radii / scale
+    neighbours = cKDTree(xy_s).query_ball_point(xy_s, 2.0 * radii_s, return_sorted=False)
+    counts = np.fromiter((len(n) for n in neighbours), dtype=np.int64, count=len(pois))
+    if counts.sum() == len(pois):  # every disc found only itself
+        return
+    j = np.repeat(np.arange(len(pois)), counts)
+    i = np.concatenate([np.asarray(n, dtype=np.int64) for n in neighbours])
+    keep = (i != j) & (radii_s[i] <= radii_s[j])
+    i, j = i[keep], j[keep]
+    distance = np.hypot(xy_s[i, 0] - xy_s[j, 0], xy_s[i, 1] - xy_s[j, 1])
+    reach = radii_s[i] + radii_s[j]
     overlap = distance < reach * (1.0 - 1e-12)
-    np.fill_diagonal(overlap, False)
-    if np.any(overlap):
-        i, j = (int(k) for k in np.argwhere(overlap)[0])
-        raise ProblemError(
-            f"pois: observation regions of '{pois[i].id}' and '{pois[j].id}' overlap "
-            f"(x-y distance {distance[i, j]:.3f} m < r_i + r_j = {reach[i, j]:.3f} m)"
-        )
+    if not np.any(overlap):
+        return
+    first, second = np.minimum(i, j)[overlap], np.maximum(i, j)[overlap]
+    pick = np.lexsort((second, first))[0]
+    a, b = int(first[pick]), int(second[pick])
+    d = float(np.hypot(*(xy[a] - xy[b])))
+    raise ProblemError(
+        f"pois: observation regions of {short_repr(pois[a].id)} and {short_repr(pois[b].id)} "
+        f"overlap (x-y distance {d:.3f} m < r_i + r_j = {radii[a] + radii[b]:.3f} m)"
+    )
 
 
 def problem_from_dict(data: Any) -> Problem:
@@ -228,7 +282,7 @@ def problem_from_dict(data: Any) -> Problem:
 
     pois_raw = root["pois"]
     if not isinstance(pois_raw, Sequence) or isinstance(pois_raw, (str, bytes)):
-        raise ProblemError(f"pois: expected a list of POIs, got {type(pois_raw).__name__}")
+        raise ProblemError(f"pois: expected a list of POIs, got {_kind(pois_raw)}")
     pois = tuple(_poi(raw, index) for index, raw in enumerate(pois_raw))
     if len(pois) < 2:
         raise ProblemError(f"pois: at least 2 POIs are needed, got {len(pois)}")
@@ -236,7 +290,7 @@ def problem_from_dict(data: Any) -> Problem:
     for index, poi in enumerate(pois):
         if poi.id in seen:
             raise ProblemError(
-                f"pois[{index}]: duplicate id '{poi.id}' (also pois[{seen[poi.id]}])"
+                f"pois[{index}]: duplicate id {short_repr(poi.id)} (also pois[{seen[poi.id]}])"
             )
         seen[poi.id] = index
     _check_overlaps(pois)
@@ -272,7 +326,9 @@ def _flow(mapping: Mapping[str, Any]) -> str:
     """One-line YAML flow mapping with exactly round-tripping floats."""
     parts = []
     for key, value in mapping.items():
-        text = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+        style = '"' if isinstance(value, str) and not reads_back_as_string(value) else None
+        text = yaml.safe_dump(value, default_flow_style=True, width=10**6,
+                              default_style=style).strip()
         if text.endswith("\n..."):
             text = text[: -len("\n...")]
         text = text.removesuffix("...").strip()
@@ -293,18 +349,51 @@ def dump_problem_yaml(problem: Problem, header: str | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def load_problem(path: str | Path) -> Problem:
-    """Read and validate a problem YAML file; raises :class:`ProblemError` on bad content."""
-    file = Path(path)
-    text = read_text(file, ProblemError)
+# "pois[3] (id 'p3').position[1]: ..." -> ("pois", 3, "position", 1): where a message points
+_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|pois)(?:\[(?P<index>\d+)\])?"
+                    r"(?: \(id .*?\))?(?P<rest>(?:\.\w+(?:\[\d+\])?)*): ")
+_UNKNOWN_KEY = re.compile(r"unknown key '((?:[^'\\]|\\.)*)'")
+
+
+def _message_path(message: str) -> list[str | int]:
+    """The path in the YAML structure that a :func:`problem_from_dict` message names."""
+    match = _WHERE.match(message)
+    if match is None:
+        return []
+    path: list[str | int] = []
+    if match["section"] != "problem":
+        path.append(match["section"])
+    if match["index"] is not None:
+        path.append(int(match["index"]))
+    for name, index in re.findall(r"\.(\w+)(?:\[(\d+)\])?", match["rest"]):
+        path.append(name)
+        if index:
+            path.append(int(index))
+    unknown = _UNKNOWN_KEY.match(message, match.end())
+    if unknown is not None:
+        path.append(unknown[1])
+    return path
+
+
+def load_problem(path: str | Path, limits: YamlLimits = PROBLEM_FILE_LIMITS) -> Problem:
+    """Read and validate a problem YAML file; raises :class:`ProblemError` on bad content.
+
+    Reading is bounded by ``limits`` (size, nesting, alias expansion; ``timeout_s`` bounds the
+    parse time, for callers that must stay responsive). Every message starts with the file
+    name, and with ``:<line>:`` where one part of the file is at fault.
+    """
+    document = read_yaml_file(path, ProblemError, limits)
+    if document.data is None:
+        raise ProblemError(f"{document.source}: empty: expected a problem with the sections "
+                           f"{', '.join(TOP_KEYS)}")
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise ProblemError(f"{file}: not valid YAML: {error}") from error
-    try:
-        return problem_from_dict(data)
+        return problem_from_dict(document.data)
     except ProblemError as error:
-        raise ProblemError(f"{file}: {error}") from error
+        message = str(error)
+        path_in_file = _message_path(message)
+        line = document.line_of(path_in_file) if path_in_file else None
+        where = document.source if line is None else f"{document.source}:{line}"
+        raise ProblemError(f"{where}: {message}") from error
 
 
 def save_problem(problem: Problem, path: str | Path, header: str | None = None) -> None:
