@@ -1,7 +1,17 @@
 """The ``ftop`` command line: ``ftop scenario``, ``ftop validate``, ``ftop bound`` (and more later).
 
-Every subcommand exits 0 on success; bad input gives one line ``ftop <command>: error: ...`` on
-stderr and exit status 2 (no traceback).
+Exit status, for every subcommand (:func:`main`):
+
+- 0: success;
+- 2: bad input (a file, a value, an option): one line ``ftop <command>: error: ...`` on
+  stderr, naming the file (and line) or the option; nothing written;
+- 130: interrupted (Ctrl-C): one line ``ftop <command>: interrupted``; nothing written;
+- 1: an internal error (a bug): one line ``ftop <command>: internal error: ...``;
+  ``FTOP_DEBUG=1`` shows the traceback.
+
+Commands that write several files (``plan``, ``simulate``) check every output path before
+the work starts and replace the outputs only when all of them are ready
+(:class:`ftop_core.fileio.OutputFiles`).
 """
 
 from __future__ import annotations
@@ -9,7 +19,10 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -18,7 +31,7 @@ import numpy as np
 from .. import __version__
 from ..errors import PlanFormatError, PlanningError
 from ..evaluation.scenario import PAPER_VEHICLE, paper_scenario
-from ..fileio import write_text_atomic
+from ..fileio import OutputFiles, write_text_atomic
 from ..planning.planfile import Plan, save_plan
 from ..planning.problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
@@ -26,6 +39,11 @@ from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_sta
 __all__ = ["main"]
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
+EXIT_INTERNAL = 1
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
+#: Longest error line printed (a safety net: messages quote values through short_repr).
+MAX_ERROR_CHARS = 1000
 
 
 class CommandError(Exception):
@@ -194,23 +212,28 @@ def write_samples_csv(plan_result: Plan, path: str | Path, step: float) -> int:
 def _cmd_plan(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.dt) and args.dt > 0):
         raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
-    problem = load_problem(args.problem)
-    result = _plan_for(problem, args.method, args.observations, tuple(args.cruise_fractions))
-    save_plan(result, args.output)
-    message = (
-        f"{args.output}: {args.method}, {len(problem.pois)} POIs, loop {result.loop_time:g} s, "
-        f"worst bound {result.max_variance:.6g}"
-    )
-    if "planning_time_s" in result.stats:
-        message += f", planned in {result.stats['planning_time_s']:.2f} s"
-    if args.samples:
-        rows = write_samples_csv(result, args.samples, args.dt)
-        message += f"; {rows} samples -> {args.samples}"
-    if args.plot:
-        from ..evaluation.plotting import plot_plan
+    with OutputFiles(CommandError, inputs=[args.problem]) as outputs:
+        plan_path = outputs.reserve(args.output, "-o")
+        samples_path = outputs.reserve(args.samples, "--samples") if args.samples else None
+        plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
+        problem = load_problem(args.problem)
+        result = _plan_for(problem, args.method, args.observations, tuple(args.cruise_fractions))
+        save_plan(result, plan_path)
+        message = (
+            f"{args.output}: {args.method}, {len(problem.pois)} POIs, "
+            f"loop {result.loop_time:g} s, worst bound {result.max_variance:.6g}"
+        )
+        if "planning_time_s" in result.stats:
+            message += f", planned in {result.stats['planning_time_s']:.2f} s"
+        if samples_path is not None:
+            rows = write_samples_csv(result, samples_path, args.dt)
+            message += f"; {rows} samples -> {args.samples}"
+        if plot_path is not None:
+            from ..evaluation.plotting import plot_plan
 
-        plot_plan(problem, result, args.plot)
-        message += f"; plot -> {args.plot}"
+            plot_plan(problem, result, plot_path)
+            message += f"; plot -> {args.plot}"
+        outputs.commit()
     print(message)
     return 0
 
@@ -288,16 +311,83 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _CtrlC:
+    """SIGINT while :func:`main` runs: KeyboardInterrupt in this process, once.
+
+    Forked worker processes (planning and experiment pools) inherit the handler and ignore
+    Ctrl-C: the parent stops them when it unwinds, so only one line is printed. A second
+    Ctrl-C while the first is being handled ends the process at once with the same line.
+    """
+
+    def __init__(self, command: list[str]) -> None:
+        self.command = command  # filled in once the subcommand is known
+        self.pid = os.getpid()
+        self.seen = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if os.getpid() != self.pid:
+            return
+        if self.seen:
+            os.write(2, f"{self.command[0]}: interrupted\n".encode())
+            os._exit(EXIT_INTERRUPTED)
+        self.seen = True
+        raise KeyboardInterrupt
+
+
+def _one_line(text: str) -> str:
+    """An error message as one readable line (escaped line breaks, cut in the middle)."""
+    line = text.replace("\r", "\\r").replace("\n", "\\n")
+    if len(line) > MAX_ERROR_CHARS:
+        half = MAX_ERROR_CHARS // 2
+        line = f"{line[:half]} ... {line[-half:]}"
+    return line
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ftop`` console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    handler: Callable[[argparse.Namespace], int] = args.func
+    """Entry point of the ``ftop`` console script; returns the exit status (module docstring)."""
+    command = ["ftop"]
+    # not from a thread (signal handlers belong to the main thread), and not where SIGINT is
+    # ignored (a background job, nohup): then Ctrl-C is not ours to handle
+    handler_installed = (threading.current_thread() is threading.main_thread()
+                         and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN)
+    previous = None
+    if handler_installed:
+        previous = signal.signal(signal.SIGINT, _CtrlC(command))
+    for stream in (sys.stdout, sys.stderr):  # file names that are not UTF-8 still print
+        try:
+            stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
+        except (AttributeError, ValueError, OSError):
+            pass
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command[0] = f"ftop {args.command}"
+        handler: Callable[[argparse.Namespace], int] = args.func
         return handler(args)
+    except BrokenPipeError:
+        # the reader of our output went away (`ftop scenario | head`): stop quietly
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_BROKEN_PIPE
     except (ProblemError, CommandError, PlanningError, PlanFormatError, OSError) as error:
-        print(f"ftop {args.command}: error: {error}", file=sys.stderr)
+        print(f"{command[0]}: error: {_one_line(str(error))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{command[0]}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as error:  # noqa: BLE001 - the last line of defence: one line, no traceback
+        if os.environ.get("FTOP_DEBUG"):
+            raise
+        print(f"{command[0]}: internal error: {type(error).__name__}: "
+              f"{_one_line(str(error))} (a bug; FTOP_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+    finally:
+        if handler_installed and previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 if __name__ == "__main__":

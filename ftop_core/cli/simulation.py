@@ -12,21 +12,29 @@ exit status 2) -- a corrupt or foreign plan file included.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from ..errors import PlanFormatError
+from ..fileio import OutputFiles
 from ..planning.planfile import load_plan
 from ..planning.problem import load_problem
 
 __all__ = ["register"]
 
 
-def _command_error(message: str) -> Exception:
+def _command_error_type() -> type[Exception]:
     from .commands import CommandError  # lazy: cli imports this module
 
-    return CommandError(message)
+    return CommandError
+
+
+def _command_error(message: str) -> Exception:
+    return _command_error_type()(message)
 
 
 def _positive_float(text: str) -> float:
@@ -75,32 +83,92 @@ def _methods(text: str) -> tuple[str, ...]:
     return values
 
 
-def _cmd_simulate(args: argparse.Namespace) -> int:
-    from ..simulation.simulate import plot_flight, save_flight, simulate_plan
+class ProgressLine:
+    """Progress of a long run on stderr, shown only once it has taken ``delay`` seconds.
 
-    problem = load_problem(args.problem)
-    try:
-        plan = load_plan(args.plan)
-    except PlanFormatError as error:
-        raise _command_error(str(error)) from error
-    if tuple(plan.poi_ids) != tuple(problem.ids):
-        raise _command_error(
-            f"{args.plan}: the plan's POIs ({len(plan.poi_ids)}) are not those of "
-            f"{args.problem} ({len(problem.ids)}); re-run ftop plan on this problem"
-        )
-    result = simulate_plan(problem, plan, duration=args.duration, dt=args.dt)
-    save_flight(result, args.output)
-    if args.plot:
-        plot_flight(result, problem, args.plot)
+    On a terminal one line is rewritten in place; otherwise (a log, a pipe) a line is
+    printed every ``interval`` seconds. ``clock`` gives seconds (time is an argument, so tests
+    can drive it).
+    """
+
+    def __init__(self, label: str, total: float, stream: TextIO | None = None,
+                 clock: Callable[[], float] = time.monotonic, delay: float = 3.0,
+                 interval: float = 10.0) -> None:
+        self.label = label
+        self.total = total
+        self.stream = sys.stderr if stream is None else stream
+        self.clock = clock
+        self.delay = delay
+        self.interval = interval
+        self.started = clock()
+        self.last: float | None = None
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.shown = False
+
+    def __call__(self, done: float) -> None:
+        now = self.clock()
+        elapsed = now - self.started
+        if elapsed < self.delay:
+            return
+        if self.last is not None and now - self.last < (0.2 if self.tty else self.interval):
+            return
+        self.last = now
+        share = min(max(done / self.total, 0.0), 1.0) if self.total > 0 else 1.0
+        left = f", about {elapsed * (1 - share) / share:.0f} s left" if share > 0 else ""
+        text = (f"{self.label}: {done:.0f} / {self.total:.0f} s ({100 * share:.0f} %), "
+                f"{elapsed:.0f} s{left}")
+        if self.tty:
+            self.stream.write("\r" + text + "\x1b[K")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        """End the in-place line (terminal) so the next output starts on a new line."""
+        if self.shown and self.tty:
+            self.stream.write("\r\x1b[K")
+            self.stream.flush()
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from ..simulation.simulate import plot_flight, save_flight, shortfalls, simulate_plan
+
+    with OutputFiles(_command_error_type(), inputs=[args.problem, args.plan]) as outputs:
+        flight_path = outputs.reserve(args.output, "-o")
+        plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
+        problem = load_problem(args.problem)
+        try:
+            plan = load_plan(args.plan)
+        except PlanFormatError as error:
+            raise _command_error(str(error)) from error
+        if tuple(plan.poi_ids) != tuple(problem.ids):
+            raise _command_error(
+                f"{args.plan}: the plan's POIs ({len(plan.poi_ids)}) are not those of "
+                f"{args.problem} ({len(problem.ids)}); re-run ftop plan on this problem"
+            )
+        progress = ProgressLine("ftop simulate: flying", args.duration)
+        try:
+            result = simulate_plan(problem, plan, duration=args.duration, dt=args.dt,
+                                   progress=progress)
+        finally:
+            progress.close()
+        save_flight(result, flight_path)
+        if plot_path is not None:
+            plot_flight(result, problem, plot_path)
+        outputs.commit()
     m = result.metrics
+
     def fmt(value: float | None, unit: str = "") -> str:
         return "-" if value is None else f"{value:.4g}{unit}"
 
+    short = shortfalls(m)
     print(
         f"{args.output}: {m['method']} {m['duration']:g} s: coverage {100 * m['coverage']:.1f} %, "
-        f"max variance last loop {fmt(m['max_variance_last_loop'])}, max x-y error "
-        f"{fmt(m['max_xy_error'], ' m')}, loop time {fmt(m['loop_time'], ' s')}"
-        + (f", DIVERGED at {m['diverged_at']:.1f} s" if m["diverged"] else ""),
+        f"max variance last loop {fmt(m['max_variance_last_loop'])} (planned bound "
+        f"{fmt(m['planned_max_variance'])}), max x-y error {fmt(m['max_xy_error'], ' m')}, "
+        f"loop time {fmt(m['loop_time'], ' s')}"
+        + (f"; SHORT OF THE PLAN: {'; '.join(short)}" if short else "; as planned"),
         file=sys.stderr,
     )
     return 0
@@ -119,10 +187,23 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     else:
         settings = ExperimentSettings(**{k: v for k, v in overrides.items() if v is not None})
     output = Path(args.output)
-    if output.exists() and not output.is_dir():
-        raise _command_error(f"-o {output}: exists and is not a directory")
+    _check_output_directory(output)
     run_table1(output, settings, progress=not args.no_progress)
     return 0
+
+
+def _check_output_directory(output: Path) -> None:
+    """Refuse an output directory that cannot be written, before a long sweep starts."""
+    if output.exists() and not output.is_dir():
+        raise _command_error(f"-o {output}: exists and is not a directory")
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+        probe = output / f".ftop-write-check.{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError as failure:
+        raise _command_error(f"-o {output}: cannot write there: "
+                             f"{failure.strerror or failure}") from None
 
 
 def register(subparsers: Any) -> None:

@@ -23,6 +23,11 @@ distance, max over every step of the whole flight), ``loop_time`` (flown: mean t
 successive passages through the gate at the loop boundary, null if fewer than two) and
 ``diverged``; plus ``max_variance_second_half``, ``saturation_share`` (share of steps with a
 clipped motor), ``planned_loop_time``, ``planned_max_variance``, ``diverged_at`` and more.
+Where the flight fell short of the plan: ``missed_pois`` (ids not observed in each of the last
+two complete loops, as ``coverage`` counts them), ``pois_over_bound`` (ids whose largest
+variance in the last loop is above their planned peak), ``min_radius`` and ``min_radius_poi``
+(the smallest disc, against which ``max_xy_error`` is judged); :func:`shortfalls` says it in
+words.
 """
 
 from __future__ import annotations
@@ -37,7 +42,13 @@ from typing import Any
 
 import numpy as np
 
-from ..evaluation.monitoring import coverage_metrics, loop_offset, observed_mask, run_filter
+from ..evaluation.monitoring import (
+    coverage_metrics,
+    loop_offset,
+    loop_windows,
+    observed_mask,
+    run_filter,
+)
 from ..fileio import write_text_atomic
 from ..planning.planfile import Plan
 from ..planning.problem import Problem
@@ -58,11 +69,14 @@ __all__ = [
     "gains_for",
     "save_flight",
     "plot_flight",
+    "shortfalls",
     "DEFAULT_DT",
 ]
 
 DEFAULT_DT = 0.002
 DIVERGENCE_ERROR = 100.0
+#: A flown variance counts as above its planned peak beyond this relative margin (rounding).
+BOUND_TOLERANCE = 1e-6
 
 
 def gains_for(method: str) -> ControllerGains:
@@ -348,12 +362,78 @@ def _flight_result(
         "poi_ids": list(problem.ids),
         "max_variance_per_poi_last_loop": metrics["max_variance_per_poi_last_loop"],
     }
+    out.update(_shortfall_metrics(problem, plan, sample_times, observed, period, spec.duration,
+                                  offset, metrics["max_variance_per_poi_last_loop"]))
     out.update(spec.label)
     return FlightResult(
         metrics=_json_clean(out), record_times=record_times, flown_position=flown,
         planned_position=planned, sample_times=sample_times, observed=observed,
         variance=history.prior,
     )
+
+
+def _shortfall_metrics(
+    problem: Problem, plan: Plan, sample_times: np.ndarray, observed: np.ndarray,
+    period: float, duration: float, offset: float, per_poi_last_loop: Sequence[float],
+) -> dict[str, Any]:
+    """Which POIs were missed or above their planned peak, and the smallest disc."""
+    windows = loop_windows(period, duration, offset)[-2:]
+    seen = np.ones(len(problem.pois), dtype=bool) if windows else np.zeros(len(problem.pois),
+                                                                          dtype=bool)
+    for start, end in windows:
+        inside = (sample_times >= start) & (sample_times < end)
+        seen &= observed[inside].any(axis=0)
+    flown = np.asarray(per_poi_last_loop, dtype=float)
+    planned = np.asarray(plan.peak_variance, dtype=float)
+    over = (np.isfinite(flown) & (flown > planned * (1.0 + BOUND_TOLERANCE))
+            if planned.shape == flown.shape else np.zeros(flown.shape, dtype=bool))
+    smallest = int(np.argmin(problem.radii))
+    return {
+        "missed_pois": [poi.id for poi, ok in zip(problem.pois, seen, strict=True) if not ok],
+        "pois_over_bound": [poi.id for poi, bad in zip(problem.pois, over, strict=True) if bad],
+        "min_radius": float(problem.radii[smallest]),
+        "min_radius_poi": problem.pois[smallest].id,
+    }
+
+
+def _names(ids: Sequence[str], limit: int = 3) -> str:
+    shown = ", ".join(f"'{i}'" for i in ids[:limit])
+    return shown + (f" and {len(ids) - limit} more" if len(ids) > limit else "")
+
+
+def shortfalls(metrics: dict[str, Any]) -> list[str]:
+    """Where a flight fell short of its plan, one phrase each (empty: it did what was planned).
+
+    Judged from the flight metrics alone (flight.json): a diverged flight, no complete loop,
+    coverage below 100 %, a variance above the planned bound, an x-y error larger than the
+    smallest observation radius (the vehicle may have left a disc it was to stay in).
+    """
+    out: list[str] = []
+    if metrics.get("diverged"):
+        at = metrics.get("diverged_at")
+        out.append("diverged" + (f" at {at:.1f} s" if at is not None else ""))
+    if not metrics.get("loops"):
+        out.append("no complete loop flown (duration shorter than the loop time)")
+        return out
+    coverage = metrics.get("coverage")
+    if coverage is not None and coverage < 1.0:
+        missed = metrics.get("missed_pois") or []
+        out.append(f"coverage {100 * coverage:.1f} % < 100 %"
+                   + (f" (missed {_names(missed)})" if missed else ""))
+    flown, planned = metrics.get("max_variance_last_loop"), metrics.get("planned_max_variance")
+    over = metrics.get("pois_over_bound") or []
+    if flown is not None and planned is not None and flown > planned * (1 + BOUND_TOLERANCE):
+        out.append(f"max variance {flown:.4g} > planned bound {planned:.4g}"
+                   + (f" ({_names(over)} over their bound)" if over else ""))
+    elif over:
+        out.append(f"{_names(over)} over their planned bound")
+    error, radius = metrics.get("max_xy_error"), metrics.get("min_radius")
+    if error is None and metrics.get("diverged"):
+        pass  # diverged with a non-finite state: already said
+    elif error is not None and radius is not None and error > radius:
+        out.append(f"max x-y error {error:.3g} m > radius {radius:.3g} m of "
+                   f"'{metrics.get('min_radius_poi')}'")
+    return out
 
 
 def _json_clean(value: Any) -> Any:
@@ -385,33 +465,74 @@ def save_flight(result: FlightResult, path: str | Path) -> None:
 
 
 def plot_flight(result: FlightResult, problem: Problem, path: str | Path) -> None:
-    """PNG: planned vs flown path with the regions, and the variance of every POI over time."""
+    """PNG: planned vs flown path with the regions, and the worst variance over time.
+
+    Left: the discs (POIs missed in the last loops crossed in red, POIs above their planned
+    peak ringed in orange), the planned loop and the flown path. Right: the envelope of the
+    POIs' prior variances (the largest at every sample instant, the smallest shaded below it)
+    against the planned bound, the worst steady-state peak the plan promises.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
 
+    m = result.metrics
+    missed = set(m.get("missed_pois") or [])
+    over = set(m.get("pois_over_bound") or [])
     figure, (left, right) = plt.subplots(1, 2, figsize=(14, 6))
-    for centre, radius in zip(problem.centres_xy, problem.radii, strict=True):
+    for poi, centre, radius in zip(problem.pois, problem.centres_xy, problem.radii, strict=True):
         left.add_patch(Circle(tuple(centre), radius, color="0.85", zorder=0))
-    period = result.metrics["planned_loop_time"]
+        if poi.id in over:
+            left.add_patch(Circle(tuple(centre), radius, fill=False, ec="tab:orange", lw=2,
+                                  zorder=3))
+    period = m["planned_loop_time"]
     one_loop = result.record_times <= period
     left.plot(*result.planned_position[one_loop, :2].T, "k--", lw=1, label="planned (one loop)")
     left.plot(*result.flown_position[:, :2].T, "C0", lw=0.6, alpha=0.8, label="flown")
+    if missed:
+        xy = np.array([c for p, c in zip(problem.pois, problem.centres_xy, strict=True)
+                       if p.id in missed])
+        left.plot(xy[:, 0], xy[:, 1], "x", color="tab:red", ms=9, mew=2, zorder=4,
+                  label=f"missed in the last loops ({len(missed)})")
+    if over:
+        left.plot([], [], "o", mfc="none", mec="tab:orange", mew=2,
+                  label=f"above the planned peak ({len(over)})")
     left.set_aspect("equal")
     left.set_xlabel("x east (m)")
     left.set_ylabel("y north (m)")
-    m = result.metrics
-    left.set_title(f"{m['method']}: coverage {100 * m['coverage']:.1f} %, "
-                   f"max x-y error {m['max_xy_error']:.1f} m"
+
+    def fmt(value: float | None, spec: str = ".4g", unit: str = "") -> str:
+        return "-" if value is None else f"{value:{spec}}{unit}"
+
+    left.set_title(f"{m['method']}: coverage {fmt(100 * m['coverage'], '.1f', ' %')}, "
+                   f"max x-y error {fmt(m['max_xy_error'], '.2f', ' m')}"
                    + (" (diverged)" if m["diverged"] else ""))
     left.legend(loc="upper right", fontsize=8)
-    right.plot(result.sample_times, result.variance, lw=0.5)
-    right.set_yscale("log")
+
+    variance = np.asarray(result.variance, dtype=float)
+    if variance.size:
+        with np.errstate(invalid="ignore"):
+            worst = np.nanmax(variance, axis=1)
+            least = np.nanmin(variance, axis=1)
+        right.fill_between(result.sample_times, least, worst, color="C0", alpha=0.15, lw=0,
+                           label="range over the POIs")
+        right.plot(result.sample_times, worst, "C0", lw=1, label="worst POI (envelope)")
+    bound = m.get("planned_max_variance")
+    if bound is not None:
+        right.axhline(bound, color="tab:red", ls="--", lw=1,
+                      label=f"planned bound {fmt(bound)}")
+    if variance.size and np.nanmax(variance) > 20 * max(np.nanmin(variance), 1e-300):
+        right.set_yscale("log")
     right.set_xlabel("time (s)")
-    right.set_ylabel("prior variance of every POI")
-    right.set_title(f"max variance in the last loop: {m['max_variance_last_loop']}")
+    right.set_ylabel("prior variance")
+    right.legend(loc="upper right", fontsize=8)
+    right.set_title(f"max variance in the last loop {fmt(m['max_variance_last_loop'])} "
+                    f"(planned bound {fmt(bound)})")
+    short = shortfalls(m)
+    if short:
+        figure.suptitle("short of the plan: " + "; ".join(short), color="tab:red", fontsize=10)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
