@@ -323,16 +323,20 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
 
 
 def _flow(mapping: Mapping[str, Any]) -> str:
-    """One-line YAML flow mapping with exactly round-tripping floats."""
+    """One-line YAML flow mapping with exactly round-tripping floats.
+
+    Each value is dumped inside a flow sequence, so that PyYAML quotes it as the flow context
+    needs (an id such as ``0[`` or ``a, b``), and strings that the YAML 1.2 reader would take
+    for something else (``1e-3``, ``0o17``) are double-quoted.
+    """
     parts = []
     for key, value in mapping.items():
         style = '"' if isinstance(value, str) and not reads_back_as_string(value) else None
-        text = yaml.safe_dump(value, default_flow_style=True, width=10**6,
+        text = yaml.safe_dump([value], default_flow_style=True, width=10**6,
                               default_style=style).strip()
-        if text.endswith("\n..."):
-            text = text[: -len("\n...")]
-        text = text.removesuffix("...").strip()
-        parts.append(f"{key}: {text}")
+        if not (text.startswith("[") and text.endswith("]")):  # pragma: no cover - PyYAML
+            raise ValueError(f"cannot write {short_repr(value)} as YAML")
+        parts.append(f"{key}: {text[1:-1]}")
     return "{" + ", ".join(parts) + "}"
 
 
