@@ -1,4 +1,4 @@
-"""Shared pytest set-up. ROS part: every test process gets its own ROS domain on loopback."""
+"""Shared pytest set-up. ROS part: every test run gets its own ROS domain on loopback."""
 
 from __future__ import annotations
 
@@ -10,9 +10,13 @@ from ros_helpers import ensure_ament_prefix_path, isolate_ros_environment
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    # Before any rclpy.init in this process: a domain id of its own, discovery on loopback.
+    # Before any rclpy.init in this process: the caller's ROS_DOMAIN_ID, or a free one claimed
+    # for this run (unique on this machine, <= 232 for Fast DDS); discovery on loopback.
     # Child processes inherit both settings through os.environ.
-    isolate_ros_environment()
+    try:
+        isolate_ros_environment()
+    except (ValueError, RuntimeError) as error:
+        raise pytest.UsageError(str(error)) from error
     ensure_ament_prefix_path()
 
 

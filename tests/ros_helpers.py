@@ -1,8 +1,9 @@
 """Helpers for tests that talk to real ROS 2 processes over DDS (no mocks).
 
-- `unique_domain_id` / `isolate_ros_environment`: keep each test process on its own
-  ROS_DOMAIN_ID, with discovery on loopback only; `ensure_ament_prefix_path` lets the ament
-  index find the packages installed in the venv.
+- `isolate_ros_environment` / `claim_domain_id`: keep each test run on its own ROS_DOMAIN_ID
+  (the caller's if set, else a free one in 1..232 claimed with a lock file), with discovery on
+  loopback only; `ensure_ament_prefix_path` lets the ament index find the packages installed
+  in the venv.
 - `child_env` / `PythonChild`: start another Python process (a node, a probe) with the same
   isolation, reading its stdout line by line without blocking.
 - `wait_for`: poll a condition with a timeout, doing work (spinning, publishing) in between.
@@ -29,17 +30,70 @@ TESTS_DIR = Path(__file__).resolve().parent
 _BOOTSTRAP_GUARD = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
 
 
-def unique_domain_id(pid: int | None = None) -> int:
-    """ROS_DOMAIN_ID in 1..200 derived from a process id (distinct for concurrent test runs)."""
-    return 1 + (os.getpid() if pid is None else pid) % 200
+#: Fast DDS refuses domain ids above 232 (its ports, 7400 + 250 * domain + offsets, must fit).
+MAX_DOMAIN_ID = 232
+_claimed: dict[str, tuple[int, Any]] = {}  # lock directory -> (domain id, locked file)
+
+
+def claim_domain_id(start: int | None = None, lock_dir: str | os.PathLike[str] | None = None
+                    ) -> int:
+    """A ROS domain id in 1..232 that no other process on this machine holds, held until exit.
+
+    Each id is claimed with an exclusive ``flock`` on ``<lock_dir>/ftop-ros-domain-<id>.lock``
+    (the system's temporary directory by default, shared by every test run, in a network
+    namespace or not); the kernel releases it when this process ends, however it ends. The
+    search starts at ``start`` (default: derived from the pid, to spread concurrent runs) and
+    goes round all ids. The same process asking again gets the same id.
+    """
+    import fcntl
+    import tempfile
+
+    directory = os.fspath(lock_dir) if lock_dir is not None else tempfile.gettempdir()
+    if directory in _claimed:
+        return _claimed[directory][0]
+    first = (os.getpid() % MAX_DOMAIN_ID) + 1 if start is None else start
+    for step in range(MAX_DOMAIN_ID):
+        domain_id = (first - 1 + step) % MAX_DOMAIN_ID + 1
+        path = os.path.join(directory, f"ftop-ros-domain-{domain_id}.lock")
+        handle = open(path, "a+")  # noqa: SIM115 - kept open: the lock lives with the file
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _claimed[directory] = (domain_id, handle)
+        return domain_id
+    raise RuntimeError(f"all ROS domain ids 1..{MAX_DOMAIN_ID} are held by other test runs "
+                       f"(locks in {directory}); set ROS_DOMAIN_ID to share one on purpose")
+
+
+def unique_domain_id() -> int:
+    """This process's own ROS domain id (claimed once, see :func:`claim_domain_id`)."""
+    return claim_domain_id()
+
+
+def caller_domain_id() -> int | None:
+    """The ROS_DOMAIN_ID the caller set, checked (None if unset); ValueError if unusable."""
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return None
+    if not text.isdigit() or int(text) > MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID={text!r}: expected a whole number 0..{MAX_DOMAIN_ID} "
+                         "(Fast DDS refuses larger ids); unset it to get a free one")
+    return int(text)
 
 
 def isolate_ros_environment(domain_id: int | None = None) -> int:
-    """Put this process on its own ROS domain, discovering peers on loopback only.
+    """Put this process on a ROS domain of its own, discovering peers on loopback only.
 
-    Must run before `rclpy.init`. Returns the domain id.
+    The domain is ``domain_id`` if given, else the caller's ROS_DOMAIN_ID if one is set (a
+    caller who picked a domain keeps it), else a free one claimed for this process. Must run
+    before `rclpy.init`. Returns the domain id.
     """
-    domain_id = unique_domain_id() if domain_id is None else domain_id
+    if domain_id is None:
+        domain_id = caller_domain_id()
+    if domain_id is None:
+        domain_id = claim_domain_id()
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; conflicts with the above

@@ -20,6 +20,18 @@ def ftop(*args, cwd=None):
     return subprocess.run([FTOP, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
+def assert_one_error_line(result, command, *fragments):
+    """The README's promise: exit status 2 and one line ``ftop <command>: error: ...``."""
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    assert result.stdout == ""
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"ftop {command}: error: "), lines[0]
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+    return lines[0]
+
+
 def test_scenario_is_deterministic_and_validates(tmp_path):
     first, second = tmp_path / "a.yaml", tmp_path / "b.yaml"
     assert ftop("scenario", "--pois", "30", "--seed", "5", "-o", str(first)).returncode == 0
@@ -41,11 +53,9 @@ def test_validate_rejects_bad_input_without_traceback(tmp_path):
         "  - {id: b, position: [5, 0, 20], radius: 10, process_noise: 0.5, measurement_noise: 40}\n"
     )
     result = ftop("validate", str(path))
-    assert result.returncode != 0
-    assert "'a' and 'b' overlap" in result.stderr
-    assert "Traceback" not in result.stderr
+    assert_one_error_line(result, "validate", f"{path}:3: ", "'a' and 'b' overlap")
     missing = ftop("validate", str(tmp_path / "nope.yaml"))
-    assert missing.returncode != 0 and "Traceback" not in missing.stderr
+    assert_one_error_line(missing, "validate", f"{tmp_path / 'nope.yaml'}: cannot read")
 
 
 def test_bound_json_matches_the_library():
@@ -64,7 +74,7 @@ def test_bound_text_and_non_integer_loop():
     assert text.returncode == 0 and "max:" in text.stdout
     refused = ftop("bound", "--w", "0.5", "--v", "40", "--fs", "1", "--loop-time", "100.5",
                    "--observations", "2")
-    assert refused.returncode != 0 and "--round up" in refused.stderr
+    assert_one_error_line(refused, "bound", "--round up")
     rounded = ftop("bound", "--w", "0.5", "--v", "40", "--fs", "1", "--loop-time", "100.5",
                    "--observations", "2", "--round", "up", "--json")
     assert json.loads(rounded.stdout)["loop_samples"] == 101
@@ -85,9 +95,7 @@ def test_bound_bad_input(args, message):
         base[flag] = value
     flat = [item for pair in base.items() for item in pair]
     result = ftop("bound", *flat)
-    assert result.returncode != 0
-    assert message in result.stderr
-    assert "Traceback" not in result.stderr
+    assert_one_error_line(result, "bound", message)
 
 
 def test_example_problem_validates():
@@ -131,7 +139,100 @@ def test_plan_reports_an_infeasible_region(tmp_path):
         "measurement_noise: 40}\n"
     )
     result = ftop("plan", str(problem), "-o", str(tmp_path / "plan.json"))
-    assert result.returncode != 0
-    assert "POI 'a'" in result.stderr or "POI 'b'" in result.stderr
-    assert "Traceback" not in result.stderr
+    line = assert_one_error_line(result, "plan", f"{problem}: ")
+    assert "POI 'a'" in line or "POI 'b'" in line
     assert not (tmp_path / "plan.json").exists()
+
+
+def small_problem(tmp_path, pois=4):
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", str(pois), "--seed", "3", "--size", "120", "-o",
+                str(problem)).returncode == 0
+    return problem
+
+
+def test_a_failing_output_leaves_every_output_as_it_was(tmp_path):
+    problem = small_problem(tmp_path)
+    out = tmp_path / "out.json"
+    out.write_text("old plan")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for extra, flag in ((["--samples", "/nonexistent/x.csv"], "--samples /nonexistent/x.csv"),
+                        (["--plot", str(tmp_path / "no" / "plan.png")], "--plot"),
+                        (["--samples", str(tmp_path)], "is a directory"),
+                        (["--plot", str(out)], "also given as -o")):
+        result = ftop("plan", str(problem), "-o", str(out), *extra)
+        assert_one_error_line(result, "plan", flag)
+        assert out.read_text() == "old plan"
+        assert sorted(p.name for p in tmp_path.iterdir()) == before  # no temporary files left
+    result = ftop("plan", str(problem), "-o", str(problem))
+    assert_one_error_line(result, "plan", "is an input of this command")
+    assert "pois:" in problem.read_text()
+
+
+def test_validate_names_the_file_and_line_of_bad_content(tmp_path):
+    path = tmp_path / "dup.yaml"
+    text = small_problem(tmp_path).read_text()
+    path.write_text(text.replace("radius: 10.0", "radius: -5.0, radius: 10.0", 1))
+    line = 1 + next(k for k, row in enumerate(text.splitlines()) if "radius: 10.0" in row)
+    assert_one_error_line(ftop("validate", str(path)), "validate",
+                          f"{path}:{line}:", "duplicate key 'radius'")
+    png = tmp_path / "plan.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR")
+    assert_one_error_line(ftop("validate", str(png)), "validate", f"{png}:1:1: not UTF-8")
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    assert_one_error_line(ftop("validate", str(empty)), "validate", f"{empty}: empty")
+
+
+def test_file_names_that_are_not_utf8_still_print(tmp_path):
+    problem = small_problem(tmp_path)
+    odd = os.path.join(os.fsencode(tmp_path), b"\xff-problem.yaml")
+    os.rename(problem, odd)
+    result = subprocess.run([FTOP, "validate", odd], capture_output=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert b"\\udcff-problem.yaml: ok: 4 POIs" in result.stdout
+
+
+def wait_running(process, seconds):
+    """Let the process run for ``seconds`` (it must not end before)."""
+    import time
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.05)
+
+
+# 0.5 s: while numpy and the planner are imported (or already planning, on a fast machine);
+# 2.5 s: while planning. (Before CPython has run its own start-up, some 50 ms, SIGINT is
+# CPython's: its default action or a KeyboardInterrupt in site.py; no program can help it.)
+@pytest.mark.parametrize("delay", [0.5, 2.5])
+def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
+    import signal
+
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "80", "--seed", "1", "-o", str(problem)).returncode == 0
+    out = tmp_path / "plan.json"
+    # several cruise speeds: planning takes many seconds (and forks region workers)
+    process = subprocess.Popen(
+        [FTOP, "plan", str(problem), "-o", str(out), "--plot", str(tmp_path / "plan.png"),
+         "--cruise-fractions", "1,0.95,0.9,0.85,0.8,0.75,0.7"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_running(process, delay)
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert stdout == "" and stderr.splitlines() in (["ftop plan: interrupted"],
+                                                    ["ftop: interrupted"]), stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["problem.yaml"]
+
+
+def test_a_closed_pipe_ends_quietly():
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before anything is written (`ftop ... | head`)
+    try:
+        result = subprocess.run([FTOP, "scenario", "--pois", "3", "--seed", "1"],
+                                stdout=write_end, stderr=subprocess.PIPE, timeout=120)
+    finally:
+        os.close(write_end)
+    assert result.returncode == 141 and result.stderr == b""

@@ -1,4 +1,3 @@
-import argparse
 import csv
 import json
 import math
@@ -17,15 +16,10 @@ from ftop_core.evaluation.experiments import (
 
 
 def run_cli(argv):
-    from ftop_core import cli
-    from ftop_core.cli import simulation as sim_cli
+    """The real entry point of the ftop console script, in this process."""
+    from ftop_core.cli import main
 
-    parser = cli.build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "experiment" not in sub.choices:
-        sim_cli.register(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return main(argv)
 
 
 def test_table1_rows_cover_the_paper():
@@ -118,3 +112,15 @@ def test_cruise_search_rows_run_on_request(tmp_path):
     for a_max in {r["a_max"] for r in records}:  # v_max itself is one of the candidates
         assert bound["ftop_cruise", a_max] <= bound["ftop", a_max] * (1 + 1e-9)
     assert "f-TOP cruise search" in (out / "table1.md").read_text()
+
+
+def test_an_unwritable_output_directory_is_refused_before_the_sweep(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for output, message in ((blocker, "exists and is not a directory"),
+                            (blocker / "sub", "cannot write there")):
+        code = run_cli(["experiment", "table1", "--quick", "--trials", "1", "--no-progress",
+                        "-o", str(output)])
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith(f"ftop experiment: error: -o {output}: {message}")
+        assert err.count("\n") == 1

@@ -1,4 +1,3 @@
-import argparse
 import dataclasses
 import json
 
@@ -8,11 +7,17 @@ import pytest
 from ftop_core.evaluation.baselines import plan_baseline, polyline_plan
 from ftop_core.evaluation.scenario import paper_scenario
 from ftop_core.planning.planfile import save_plan
-from ftop_core.planning.problem import Poi, Problem, ProblemError, Vehicle, save_problem
+from ftop_core.planning.problem import Poi, Problem, Vehicle, save_problem
 from ftop_core.planning.tour import tour_geometry
 from ftop_core.planning.uncertainty import steady_state_peak
 from ftop_core.simulation.quadrotor import ControllerGains
-from ftop_core.simulation.simulate import FlightSpec, save_flight, simulate_batch, simulate_plan
+from ftop_core.simulation.simulate import (
+    FlightSpec,
+    save_flight,
+    shortfalls,
+    simulate_batch,
+    simulate_plan,
+)
 
 CONTRACT = {"coverage", "coverage_per_loop", "max_variance_last_loop", "max_xy_error",
             "loop_time", "diverged"}
@@ -92,20 +97,11 @@ def test_diverging_flights_are_stopped_and_reported_without_touching_the_others(
     assert batch[2].metrics["diverged_at"] < 1.0  # non-finite state caught at once
 
 
-def run_cli(argv, capsys=None):
-    from ftop_core import cli
-    from ftop_core.cli import simulation as sim_cli
+def run_cli(argv):
+    """The real entry point of the ftop console script, in this process."""
+    from ftop_core.cli import main
 
-    parser = cli.build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    if "simulate" not in sub.choices:
-        sim_cli.register(sub)
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (cli.CommandError, ProblemError) as error:
-        print(f"ftop {args.command}: error: {error}", file=__import__("sys").stderr)
-        return 2
+    return main(argv)
 
 
 def test_simulate_command_writes_the_flight_and_the_plot(tmp_path, capsys):
@@ -119,7 +115,11 @@ def test_simulate_command_writes_the_flight_and_the_plot(tmp_path, capsys):
     data = json.loads((tmp_path / "flight.json").read_text())
     assert CONTRACT <= set(data) and data["method"] == "constant"
     assert (tmp_path / "flight.png").stat().st_size > 10_000
-    assert "coverage" in capsys.readouterr().err
+    err = capsys.readouterr().err.splitlines()
+    assert "coverage" in err[-1]
+    assert all(line.startswith("ftop simulate: flying: ") for line in err[:-1])  # progress
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "flight.json", "flight.png", "plan.json", "problem.yaml"]
 
 
 @pytest.mark.parametrize("content", ["{not json", '{"format": "ftop.plan", "version": 99}',
@@ -131,8 +131,9 @@ def test_simulate_command_rejects_bad_plan_files(tmp_path, capsys, content):
     code = run_cli(["simulate", str(tmp_path / "problem.yaml"), str(tmp_path / "plan.json"),
                     "-o", str(tmp_path / "flight.json")])
     err = capsys.readouterr().err
-    assert code == 2 and "plan.json" in err and "Traceback" not in err
-    assert not (tmp_path / "flight.json").exists()
+    assert code == 2 and err.startswith(f"ftop simulate: error: {tmp_path / 'plan.json'}")
+    assert err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json", "problem.yaml"]
 
 
 def test_simulate_command_rejects_a_plan_of_another_problem(tmp_path, capsys):
@@ -140,4 +141,71 @@ def test_simulate_command_rejects_a_plan_of_another_problem(tmp_path, capsys):
     save_plan(plan_baseline(small_problem(10.0, pois=5), "constant"), tmp_path / "plan.json")
     code = run_cli(["simulate", str(tmp_path / "problem.yaml"), str(tmp_path / "plan.json"),
                     "-o", str(tmp_path / "flight.json")])
-    assert code == 2 and "re-run ftop plan" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("ftop simulate: error: ") and err.count("\n") == 1
+    assert "re-run ftop plan" in err
+
+
+def test_a_flight_as_planned_has_no_shortfalls():
+    problem = square_problem()
+    result = simulate_plan(problem, square_plan(problem), duration=1500.0, dt=0.05,
+                           perfect_tracking=True, sample_phase=0.5)
+    m = result.metrics
+    assert m["missed_pois"] == [] and m["pois_over_bound"] == []
+    assert (m["min_radius"], m["min_radius_poi"]) == (10.0, "p0")
+    assert shortfalls(m) == []
+
+
+def test_shortfalls_name_what_fell_short():
+    """A POI moved away from where the plan goes: missed, over its bound, coverage 3/4."""
+    problem = square_problem()
+    plan = square_plan(problem)
+    moved = dataclasses.replace(problem, pois=(
+        *problem.pois[:3], dataclasses.replace(problem.pois[3], position=(0.0, 300.0, 20.0))))
+    m = simulate_plan(moved, plan, duration=1500.0, dt=0.05, perfect_tracking=True,
+                      sample_phase=0.5).metrics
+    assert m["missed_pois"] == ["p3"] and m["pois_over_bound"] == ["p3"]
+    assert m["coverage"] == 0.75
+    text = "; ".join(shortfalls(m))
+    assert "coverage 75.0 % < 100 % (missed 'p3')" in text
+    assert f"max variance {m['max_variance_last_loop']:.4g} > planned bound" in text
+    assert shortfalls({**m, "max_xy_error": 12.5}) [-1] == "max x-y error 12.5 m > radius 10 m "\
+        "of 'p0'"
+    assert shortfalls({**m, "loops": 0}) == [
+        "no complete loop flown (duration shorter than the loop time)"]
+    assert shortfalls({**m, "diverged": True, "diverged_at": 3.25})[0] == "diverged at 3.2 s"
+
+
+def test_simulate_says_when_the_flight_fell_short_and_exits_0(tmp_path, capsys):
+    problem = small_problem(10.0, pois=4)
+    save_plan(plan_baseline(problem, "constant"), tmp_path / "plan.json")
+    far = dataclasses.replace(problem, pois=(
+        *problem.pois[:3], dataclasses.replace(problem.pois[3], position=(5000.0, 5000.0, 20.0))))
+    save_problem(far, tmp_path / "problem.yaml")
+    code = run_cli(["simulate", str(tmp_path / "problem.yaml"), str(tmp_path / "plan.json"),
+                    "--duration", "120", "--dt", "0.01", "-o", str(tmp_path / "flight.json"),
+                    "--plot", str(tmp_path / "flight.png")])
+    err = capsys.readouterr().err.splitlines()
+    assert code == 0
+    assert "SHORT OF THE PLAN: coverage 75.0 % < 100 % (missed 'p3')" in err[-1]
+    assert json.loads((tmp_path / "flight.json").read_text())["missed_pois"] == ["p3"]
+    assert (tmp_path / "flight.png").stat().st_size > 10_000
+
+
+def test_progress_line_waits_then_reports():
+    import io
+
+    from ftop_core.cli.simulation import ProgressLine
+
+    now = [0.0]
+    stream = io.StringIO()
+    progress = ProgressLine("ftop simulate: flying", 1200.0, stream=stream,
+                            clock=lambda: now[0], delay=3.0, interval=10.0)
+    for t, sim in ((1.0, 100.0), (2.9, 200.0), (4.0, 300.0), (8.0, 500.0), (14.5, 600.0)):
+        now[0] = t
+        progress(sim)
+    progress.close()
+    assert stream.getvalue().splitlines() == [
+        "ftop simulate: flying: 300 / 1200 s (25 %), 4 s, about 12 s left",
+        "ftop simulate: flying: 600 / 1200 s (50 %), 14 s, about 14 s left",
+    ]

@@ -217,7 +217,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         samples_path = outputs.reserve(args.samples, "--samples") if args.samples else None
         plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
         problem = load_problem(args.problem)
-        result = _plan_for(problem, args.method, args.observations, tuple(args.cruise_fractions))
+        try:
+            result = _plan_for(problem, args.method, args.observations,
+                               tuple(args.cruise_fractions))
+        except PlanningError as error:  # the problem in the file cannot be planned: name it
+            raise CommandError(f"{args.problem}: {error}") from error
         save_plan(result, plan_path)
         message = (
             f"{args.output}: {args.method}, {len(problem.pois)} POIs, "
@@ -363,7 +367,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         command[0] = f"ftop {args.command}"
         handler: Callable[[argparse.Namespace], int] = args.func
-        return handler(args)
+        status = handler(args)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return status
     except BrokenPipeError:
         # the reader of our output went away (`ftop scenario | head`): stop quietly
         try:
