@@ -22,7 +22,7 @@ from ftop_core.planning.problem import PROBLEM_FILE_LIMITS
 
 FTOP = shutil.which("ftop", path=os.path.dirname(sys.executable)) or shutil.which("ftop")
 SEED = int(os.environ.get("FTOP_FUZZ_SEED", "20261216"))
-PER_KIND = 4
+PER_KIND = 6
 TIMEOUT_S = 60.0  # per run; a bounded reader answers in seconds
 
 
