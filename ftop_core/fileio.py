@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import secrets
 import signal
 import threading
 from collections.abc import Iterable
@@ -78,7 +79,8 @@ class OutputFiles:
                 raise self._error(f"{label}: also given as {earlier_flag}; give each output "
                                   "its own file")
         suffix = final.suffix or ".png"
-        temporary = final.with_name(f".{final.name}.{os.getpid()}.tmp{suffix}")
+        temporary = final.with_name(f".{final.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+                                    f"{suffix}")
         try:
             with open(temporary, "xb"):
                 pass

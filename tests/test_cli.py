@@ -194,19 +194,33 @@ def test_file_names_that_are_not_utf8_still_print(tmp_path):
 
 
 def wait_running(process, seconds):
-    """Let the process run for ``seconds`` (it must not end before)."""
+    """Wait until ftop's own code runs, then ``seconds`` more; the process must not end.
+
+    ftop's code runs once numpy (which it imports first) is mapped into the process.
+
+    Before that, SIGINT belongs to the interpreter's start-up, which no program controls: the
+    ROS wheels' bootstrap re-executes the interpreter, which drops a pending SIGINT, and
+    CPython's own start-up answers one with a traceback.
+    """
     import time
 
+    def mapped():
+        with open(f"/proc/{process.pid}/maps") as maps:
+            return "numpy" in maps.read()
+
+    deadline = time.monotonic() + 60
+    while not mapped():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "ftop did not start within 60 s"
+        time.sleep(0.005)
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         assert process.poll() is None, process.communicate()
         time.sleep(0.05)
 
 
-# 0.5 s: while numpy and the planner are imported (or already planning, on a fast machine);
-# 2.5 s: while planning. (Before CPython has run its own start-up, some 50 ms, SIGINT is
-# CPython's: its default action or a KeyboardInterrupt in site.py; no program can help it.)
-@pytest.mark.parametrize("delay", [0.5, 2.5])
+# 0: while ftop imports numpy and the planner; 2.5 s: while planning (with forked workers)
+@pytest.mark.parametrize("delay", [0.0, 2.5])
 def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
     import signal
 
@@ -217,7 +231,10 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
     process = subprocess.Popen(
         [FTOP, "plan", str(problem), "-o", str(out), "--plot", str(tmp_path / "plan.png"),
          "--cruise-fractions", "1,0.95,0.9,0.85,0.8,0.75,0.7"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # as from a terminal: a test run started in the background inherits SIGINT ignored,
+        # and ftop (rightly) leaves an ignored SIGINT ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     wait_running(process, delay)
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=60)

@@ -117,9 +117,10 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     if args.output in (None, "-"):
         sys.stdout.write(text)
     else:
-        output = Path(args.output)
-        write_text_atomic(output, text)
-        print(f"wrote {output}: {len(problem.pois)} POIs", file=sys.stderr)
+        with OutputFiles(CommandError) as outputs:
+            write_text_atomic(outputs.reserve(args.output, "-o"), text)
+            outputs.commit()
+        print(f"wrote {args.output}: {len(problem.pois)} POIs", file=sys.stderr)
     return 0
 
 
