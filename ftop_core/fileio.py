@@ -13,13 +13,31 @@ from types import TracebackType
 __all__ = ["read_text", "write_text_atomic", "OutputFiles"]
 
 
-def read_text(path: str | Path, error: type[Exception]) -> str:
-    """The UTF-8 text of ``path``; if unreadable, raises ``error("<path>: cannot read: ...")``."""
+#: Largest text file :func:`read_text` reads by default, bytes.
+MAX_TEXT_BYTES = 64 * 1024 * 1024
+
+
+def read_text(path: str | Path, error: type[Exception], max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of ``path``; if unreadable, raises ``error("<path>: ...")``.
+
+    Failures name the file: cannot read (with the reason), too large (over ``max_bytes``), or
+    not UTF-8 text (with the line and column of the first bad byte).
+    """
     file = Path(path)
     try:
-        return file.read_text(encoding="utf-8")
+        with open(file, "rb") as handle:
+            data = handle.read(max_bytes + 1)
     except OSError as failure:
         raise error(f"{file}: cannot read: {failure.strerror or failure}") from failure
+    if len(data) > max_bytes:
+        raise error(f"{file}: too large: more than {max_bytes} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as failure:
+        line = data.count(b"\n", 0, failure.start) + 1
+        column = failure.start - (data.rfind(b"\n", 0, failure.start) + 1) + 1
+        raise error(f"{file}:{line}:{column}: not UTF-8 text (byte "
+                    f"{data[failure.start]:#04x})") from None
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

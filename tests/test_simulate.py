@@ -209,3 +209,18 @@ def test_progress_line_waits_then_reports():
         "ftop simulate: flying: 300 / 1200 s (25 %), 4 s, about 12 s left",
         "ftop simulate: flying: 600 / 1200 s (50 %), 14 s, about 14 s left",
     ]
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"\x89PNG\r\n\x1a\n\x00", "plan.json:1:1: not UTF-8 text"),
+    (b"[" * 100_000 + b"]" * 100_000, "plan.json: not a plan: nested too deeply"),
+])
+def test_simulate_command_rejects_plan_files_that_are_no_text_or_too_deep(tmp_path, capsys,
+                                                                          content, message):
+    save_problem(small_problem(10.0, pois=4), tmp_path / "problem.yaml")
+    (tmp_path / "plan.json").write_bytes(content)
+    code = run_cli(["simulate", str(tmp_path / "problem.yaml"), str(tmp_path / "plan.json"),
+                    "-o", str(tmp_path / "flight.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("ftop simulate: error: ") and message in err
+    assert err.count("\n") == 1

@@ -158,6 +158,8 @@ def load_plan(path: str | Path) -> Plan:
         data = json.loads(text)
     except json.JSONDecodeError as error:
         raise PlanFormatError(f"{file}: not valid JSON ({error})") from error
+    except RecursionError:  # nesting deeper than the interpreter's stack
+        raise PlanFormatError(f"{file}: not a plan: nested too deeply") from None
     try:
         return plan_from_dict(data)
     except PlanFormatError as error:
