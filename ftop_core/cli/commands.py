@@ -283,8 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
     planner.set_defaults(func=_cmd_plan)
 
     from .simulation import register  # simulate, experiment
+    from .sitl_vehicle import register as register_sitl_vehicle
 
     register(commands)
+    register_sitl_vehicle(commands)
     return parser
 
 
