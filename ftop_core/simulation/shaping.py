@@ -7,7 +7,8 @@ a limited jerk, and tracks that. This module is ftop's own model of ArduCopter's
 
 1. a velocity correction from the position error e = p_t - p, by a square-root controller:
    linear (k e) near the target, ``sqrt(2 a_max (|e| - d/2))`` beyond ``d = a_max / k^2``, so
-   that a far target is approached at the speed from which braking at a_max ends on it;
+   that a far target is approached at the speed from which braking at a_max ends on it, plus
+   the law's own rate of change over k (critical damping, :func:`damped_correction`);
    limited to v_max;
 2. the velocity demand v_d = v_t + correction;
 3. an acceleration correction k (v_d - v), limited to a_max, plus a_t: the demand a_d;
@@ -26,7 +27,8 @@ position-only targets with v_t = a_t = 0, where both forms agree.
 The gain is ``k = j_max / a_max`` (1/s): the time constant at which a jerk-limited change of
 the acceleration by a_max completes. Horizontal limits act on the norm of the (east, north)
 vectors, vertical ones per sign (climb and descent speeds differ). A target within the limits,
-tracked from its own state, passes through unchanged (e = 0, v_d = v_t, a_d = a_t). Frames:
+tracked from its own state, passes through unchanged (e = 0, v_d = v_t, a_d = a_t) up to
+the one-step lag of a discrete shaper (speed x dt). Frames:
 ENU, SI units.
 """
 
@@ -43,6 +45,7 @@ __all__ = [
     "ShapedState",
     "InputShaper",
     "sqrt_correction",
+    "damped_correction",
     "stopping_point",
 ]
 
@@ -109,6 +112,28 @@ def sqrt_correction(error: float, gain: float, accel_limit: float, dt: float) ->
     if dt > 0:
         rate = min(rate, magnitude / dt)
     return math.copysign(rate, error)
+
+
+def damped_correction(error: float, closing_rate: float, gain: float, accel_limit: float,
+                      dt: float) -> float:
+    """:func:`sqrt_correction` plus its own rate of change over ``gain`` (m/s).
+
+    ``closing_rate`` is d|error|/dt. The added term, the derivative of the square-root law
+    along the motion divided by the gain, makes the loop critically damped in the linear
+    range (e'' + 2 k e' + k^2 e = 0) instead of the plain law's damping ratio of 0.5, so a
+    target is reached without overshoot; ArduCopter's shaping adds the same kind of term.
+    """
+    magnitude = abs(error)
+    rate = sqrt_correction(magnitude, gain, accel_limit, dt)
+    linear_range = accel_limit / (gain * gain)
+    if magnitude <= linear_range:
+        slope = gain
+    else:
+        slope = accel_limit / max(rate, 1e-9)
+    corrected = max(0.0, rate + slope * closing_rate / gain)
+    if dt > 0:
+        corrected = min(corrected, magnitude / dt)
+    return math.copysign(corrected, error)
 
 
 def stopping_point(position: np.ndarray, velocity: np.ndarray,
@@ -192,7 +217,10 @@ class InputShaper:
             error = np.asarray(target_position[:2], dtype=float) - s.position[:2]
             distance = math.hypot(error[0], error[1])
             if distance > 0:
-                rate = min(sqrt_correction(distance, gain, correction_accel, dt), h.speed)
+                closing = float(error @ (np.asarray(target_velocity[:2], dtype=float)
+                                         - s.velocity[:2])) / distance
+                rate = min(damped_correction(distance, closing, gain, correction_accel, dt),
+                           h.speed)
                 v_demand = v_demand + error * (rate / distance)
         if limit_total:
             v_demand = _limit_norm(v_demand, h.speed)
@@ -206,8 +234,9 @@ class InputShaper:
         gain_z = z.jerk / z.acceleration
         vz_demand = float(target_velocity[2])
         if track_position:
-            correction = sqrt_correction(float(target_position[2]) - s.position[2], gain_z,
-                                         z.acceleration, dt)
+            error_z = float(target_position[2]) - s.position[2]
+            closing_z = math.copysign(1.0, error_z) * (float(target_velocity[2]) - s.velocity[2])
+            correction = damped_correction(error_z, closing_z, gain_z, z.acceleration, dt)
             vz_demand += _clamp(correction, -z.speed_down, z.speed_up)
         if limit_total:
             vz_demand = _clamp(vz_demand, -z.speed_down, z.speed_up)

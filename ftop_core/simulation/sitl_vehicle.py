@@ -119,7 +119,8 @@ class VehicleConfig:
         timing: start-up timing; None for the flavour's default (ArduCopter: boot 1.5 s,
             position estimate after 5 s; PX4: 3 s).
         parameters: overrides of the autopilot parameters (names of the flavour).
-        physics_step: integration step, s (400 Hz, ArduCopter's main-loop rate).
+        physics_step: integration step, s (200 Hz; tests/test_sitl_vehicle.py shows 2.5 ms
+            flies the same within millimetres).
         drag_coefficient: quadratic drag c in ``-c |v| v``, 1/m; None for the flavour's
             airframe (ArduCopter SITL: 0.05, top speed ~10.5 m/s at 30 deg; PX4 SIH: 0.1,
             ~9.9 m/s at 45 deg, both measured).
@@ -133,7 +134,7 @@ class VehicleConfig:
     initial_yaw: float = math.pi / 2
     timing: StartupTiming | None = None
     parameters: Mapping[str, float] = field(default_factory=dict)
-    physics_step: float = 0.0025
+    physics_step: float = 0.005
     drag_coefficient: float | None = None
 
     def __post_init__(self) -> None:
