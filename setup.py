@@ -10,6 +10,7 @@ PACKAGE_NAME = "ftop_ros"
 CONSOLE_SCRIPTS = [
     "ftop = ftop_core.cli:main",
     "planner_node = ftop_ros.planner_node:main",
+    "sitl_vehicle = ftop_ros.sitl_vehicle:main",
 ]
 
 setup(

@@ -20,7 +20,7 @@ GUIDED, STABILIZE, LAND = 4, 0, 9
 PVA = 3072  # position + velocity + acceleration, yaw and yaw rate ignored
 POSITION_ONLY = 3576
 ACCEPTED, FAILED, DENIED, UNSUPPORTED = 0, 4, 2, 3
-FAST = StartupTiming(boot_time=1.5, ready_after=2.0)
+FAST = StartupTiming(boot_time=1.5, ready_after=2.0, sensors_after=1.5)
 
 
 def harness(**overrides) -> Harness:
@@ -62,7 +62,7 @@ def test_a_mode_set_during_boot_is_reverted_to_stabilize():
 
 
 def test_before_the_position_estimate_guided_is_taken_but_arming_in_it_fails():
-    h = harness(timing=StartupTiming(boot_time=1.5, ready_after=30.0))
+    h = harness(timing=StartupTiming(boot_time=1.5, ready_after=30.0, sensors_after=2.0))
     h.run(2.0)
     assert h.set_mode(GUIDED) == ACCEPTED
     assert h.heartbeat().custom_mode == GUIDED
@@ -76,8 +76,12 @@ def test_before_the_position_estimate_guided_is_taken_but_arming_in_it_fails():
 
 
 def test_stabilize_arms_without_estimate_takeoff_fails_and_it_disarms_after_the_delay():
-    h = harness(timing=StartupTiming(boot_time=1.5, ready_after=30.0))
+    h = harness(timing=StartupTiming(boot_time=1.5, ready_after=30.0, sensors_after=5.0))
     h.run(2.0)
+    assert h.arm() == FAILED  # sensor checks not passed yet
+    h.run(0.1)
+    assert "Arm: Gyros inconsistent" in h.texts()
+    h.run(3.0)
     assert h.arm() == ACCEPTED
     armed_at = h.time
     assert h.heartbeat().base_mode & 128

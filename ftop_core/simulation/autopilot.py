@@ -17,9 +17,10 @@ ArduCopter, as measured (GUIDED = custom_mode 4):
 - Boot: the mode is the initial one (STABILIZE 0). A mode set during the first ~1.5 s is
   ACCEPTED and then reverted to the initial mode when start-up completes.
 - Disarmed, any known mode is ACCEPTED, also GUIDED without a position estimate (a "PreArm:
-  Need Position Estimate" text follows). Arming in GUIDED needs the position estimate (FAILED,
-  "Arm: Need Position Estimate"); arming in STABILIZE does not, but NAV_TAKEOFF outside GUIDED
-  is FAILED. Armed on the ground, the vehicle disarms after DISARM_DELAY (10 s).
+  Need Position Estimate" text follows). Arming fails until the sensor checks pass (~30 s in
+  the SITL, "Arm: Gyros inconsistent"); in GUIDED it also needs the position estimate (FAILED,
+  "Arm: Need Position Estimate"); in STABILIZE it does not, but NAV_TAKEOFF outside GUIDED is
+  FAILED. Armed on the ground, the vehicle disarms after DISARM_DELAY (10 s).
 - NAV_TAKEOFF: FAILED when disarmed, outside GUIDED, or already flying; else ACCEPTED, the
   motors spool up (~3.4 s) and it climbs under the vertical limits to param7 metres.
 - Setpoints count only in GUIDED. One ignore bit of a group (position, velocity,
@@ -134,16 +135,27 @@ class StartupTiming:
         ready_after: the position estimate is available (EKF using GPS): LOCAL_POSITION_NED
             streams and arming in position modes works. The real ArduCopter SITL takes
             10-40 s on a loaded machine, PX4 ~3 s.
+        sensors_after: ArduCopter's arming checks on its sensors pass (before, any arming is
+            FAILED, "Arm: Gyros inconsistent"); None: three quarters of ``ready_after``
+            (measured: ~30 s of ~40 s).
     """
 
     boot_time: float = 1.5
     ready_after: float = 5.0
+    sensors_after: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("boot_time", "ready_after"):
+        for name in ("boot_time", "ready_after", "sensors_after"):
             value = getattr(self, name)
+            if value is None:
+                continue
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and >= 0 s, got {value}")
+
+    @property
+    def arming_after(self) -> float:
+        """Seconds after start from which the sensor arming checks pass."""
+        return 0.75 * self.ready_after if self.sensors_after is None else self.sensors_after
 
 
 @dataclass(frozen=True)
@@ -482,6 +494,9 @@ class ArduCopterAutopilot(Autopilot):
             if not self.booted(now):
                 self.say(2, "Arm: System not initialised")
                 return MavResult.FAILED
+            if now - self.start_time < self.timing.arming_after:
+                self.say(2, "Arm: Gyros inconsistent")
+                return MavResult.FAILED
             if self.mode in ARDUCOPTER_POSITION_MODES and not self.ready(now):
                 self.say(2, "Arm: Need Position Estimate")
                 return MavResult.FAILED
@@ -599,6 +614,7 @@ class ArduCopterAutopilot(Autopilot):
     def step(self, now: float, dt: float, view: VehicleView) -> Demand:
         if not self._boot_done and self.booted(now):
             self._boot_done = True
+            self.say(6, "ArduPilot Ready")
             if self._mode_set_during_boot and self.mode != ARDUCOPTER_STABILIZE:
                 self.mode = ARDUCOPTER_STABILIZE
                 self._enter_mode(now, view)
@@ -826,11 +842,13 @@ class Px4Autopilot(Autopilot):
             now - self._last_setpoint <= PX4_SIGNAL_TIMEOUT
 
     def _limits(self) -> tuple[HorizontalLimits, VerticalLimits]:
-        """Speed limits of PX4 position control; acceleration and jerk practically unlimited
-        (a stiff shaper, k = 20 /s), since OFFBOARD setpoints are not smoothed."""
+        """Speed limits of PX4 position control. OFFBOARD setpoints are not smoothed: the
+        acceleration is bounded only by the tilt (flyable acceleration, set in :meth:`step`)
+        and the jerk is high (40 m/s^3, a velocity loop of ~5 /s as PX4's)."""
         p = self.parameters
-        return (HorizontalLimits(max(p["MPC_XY_VEL_MAX"], 0.1), 30.0, 600.0),
-                VerticalLimits(p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"], 30.0, 600.0))
+        tilt_accel = 0.9 * GRAVITY * math.tan(math.radians(p["MPC_TILTMAX_AIR"]))
+        return (HorizontalLimits(max(p["MPC_XY_VEL_MAX"], 0.1), tilt_accel, 40.0),
+                VerticalLimits(p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"], 4.0, 40.0))
 
     def _hold_here(self, view: VehicleView) -> None:
         self._hold_position = np.array(view.position, dtype=float)
@@ -930,7 +948,7 @@ class Px4Autopilot(Autopilot):
         if body and groups[0] is not None:
             groups[0] = groups[0] + view.position
         if all(g is None for g in groups):
-            if self._target != (None, None, None):
+            if any(group is not None for group in self._target):
                 self._hold_here(view)
             self._target = (None, None, None)
         else:
