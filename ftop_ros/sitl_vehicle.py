@@ -1,5 +1,6 @@
-"""sitl_vehicle: ftop's simulated MAVLink vehicle as a ROS 2 node (``ros2 run ftop_ros
-sitl_vehicle``).
+"""sitl_vehicle: ftop's simulated MAVLink vehicle as a ROS 2 node.
+
+Started with ``ros2 run ftop_ros sitl_vehicle``.
 
 A stand-in for an autopilot SITL, not an autopilot: ftop's quadrotor model answering MAVLink as
 ArduCopter 4.8-dev GUIDED (or PX4 v1.16 OFFBOARD) does (:mod:`ftop_core.simulation.sitl_vehicle`).
@@ -165,6 +166,7 @@ class SitlVehicleNode(Node):
 
     @property
     def running(self) -> bool:
+        """Whether the MAVLink thread still runs."""
         return self._thread.is_alive()
 
     def stop(self) -> None:

@@ -1,5 +1,7 @@
-"""Vehicle-side MAVLink endpoints (ftop_core.mavlink.endpoints) over real loopback sockets,
-with pymavlink clients on the other side, as a tracker would connect."""
+"""Vehicle-side MAVLink endpoints (ftop_core.mavlink.endpoints) over real loopback sockets.
+
+Pymavlink clients are on the other side, connected as a tracker would.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,8 @@
-"""Input shaping (ftop_core.simulation.shaping): limits hold at every step, targets within the
-limits pass through, the integration is exact, and the braking law inverts itself."""
+"""Input shaping (ftop_core.simulation.shaping).
+
+Limits hold at every step, targets within the limits pass through, the integration is exact,
+and the braking law inverts itself.
+"""
 
 from __future__ import annotations
 
@@ -41,8 +44,10 @@ def test_sqrt_correction_is_continuous_monotone_and_never_overshoots(error, gain
 @settings(max_examples=30, deadline=None)
 @given(speed=st.floats(0.05, 9.5), heading=st.floats(-math.pi, math.pi))
 def test_stopping_point_is_where_the_square_root_law_stops(speed, heading):
-    """Brute force: fly the correction law toward the predicted point from that speed; the
-    velocity it asks for at the start equals the speed we had (so it is the braking curve)."""
+    """The braking law asks, at the predicted stopping point, for the speed we had.
+
+    Brute force over speeds and headings: the point is on the law's own braking curve.
+    """
     velocity = np.array([speed * math.cos(heading), speed * math.sin(heading), 0.0])
     stop = stopping_point(np.zeros(3), velocity, H, V)
     distance = float(np.linalg.norm(stop[:2]))

@@ -1,6 +1,8 @@
-"""ftop's simulated vehicle, ArduCopter flavour, driven faster than real time through MAVLink
-bytes (tests/vehicle_harness.py). Each behaviour here was measured on the ArduCopter 4.8-dev
-SITL binary; tests/test_sitl_differential.py compares the two directly."""
+"""The simulated vehicle, ArduCopter flavour, faster than real time through MAVLink bytes.
+
+The harness is tests/vehicle_harness.py. Each behaviour here was measured on the ArduCopter 4.8-dev
+SITL binary; tests/test_sitl_differential.py compares the two directly.
+"""
 
 from __future__ import annotations
 
@@ -251,8 +253,11 @@ def test_guid_timeout_zeroes_the_velocity_target_and_the_vehicle_stops(flying):
 
 
 def test_speed_and_acceleration_limits_bound_corrections_not_the_feed_forward(flying):
-    """As the 4.8-dev binary: WP_SPD = 2, WP_ACC = 1 (latched by a sub-mode start) and a
-    4 m/s, 3 m/s^2 line is still flown at 4 m/s; what comes back after the stop is slow."""
+    """As the 4.8-dev binary: the feed-forward is flown above WP_SPD.
+
+    WP_SPD = 2, WP_ACC = 1 (latched by a sub-mode start) and a 4 m/s, 3 m/s^2 line is still
+    flown at 4 m/s; what comes back after the stop is slow.
+    """
     h = flying
     h.param_set("WP_SPD", 2.0)
     h.param_set("WP_ACC", 1.0)
@@ -376,19 +381,27 @@ def test_message_intervals_are_honoured_and_telemetry_is_consistent():
     assert h.messages("LOCAL_POSITION_NED", off + 0.05) == []
 
 
+def _push_and_stop(step: float) -> np.ndarray:
+    """ENU positions (every 0.1 s) of a 4 m/s^2 push then a stop 8 m on, at this step."""
+    h = Harness(VehicleConfig(timing=FAST, physics_step=step))
+    h.airborne(5.0)
+    here = ned(h)
+    t0 = h.time
+    trace = []
+
+    def stream(t: float) -> None:
+        s = t - t0
+        if s < 2:
+            h.setpoint(PVA, (here[0] + 2 * s * s, here[1], -5), (4 * s, 0, 0), (4, 0, 0))
+        else:
+            h.setpoint(PVA, (here[0] + 8, here[1], -5))
+        trace.append(h.position.copy())
+
+    h.run(8.0, every=stream)
+    return np.array(trace)
+
+
 def test_a_finer_physics_step_flies_the_same():
     """The 5 ms step against 2.5 ms on an aggressive manoeuvre (lean-limited pushes)."""
-    paths = []
-    for step in (0.005, 0.0025):
-        h = Harness(VehicleConfig(timing=FAST, physics_step=step))
-        h.airborne(5.0)
-        here = ned(h)
-        t0 = h.time
-        trace = []
-        h.run(8.0, every=lambda t: (h.setpoint(PVA, (here[0] + 2 * (t - t0) ** 2, here[1], -5),
-                                                (4 * (t - t0), 0, 0), (4, 0, 0))
-                                    if t - t0 < 2 else h.setpoint(PVA, (here[0] + 8, here[1],
-                                                                        -5)),
-                                    trace.append(h.position.copy())))
-        paths.append(np.array(trace))
+    paths = [_push_and_stop(step) for step in (0.005, 0.0025)]
     assert np.abs(paths[0] - paths[1]).max() < 0.05

@@ -1,6 +1,8 @@
-"""The installed entry points of the simulated vehicle, as users start them: ``ftop
-sitl-vehicle`` (no ROS) and ``sitl_vehicle`` (the ROS 2 node, as ``ros2 run`` starts it), talked
-to with pymavlink over real UDP/TCP loopback and with rclpy over DDS."""
+"""The installed entry points of the simulated vehicle, as users start them.
+
+``ftop sitl-vehicle`` (no ROS) and ``sitl_vehicle`` (the ROS 2 node, as ``ros2 run`` starts
+it), talked to with pymavlink over real UDP/TCP loopback and with rclpy over DDS.
+"""
 
 from __future__ import annotations
 
@@ -75,10 +77,9 @@ def test_ftop_sitl_vehicle_port_in_use():
 
 
 def test_ros_node_publishes_the_true_pose_matching_its_mavlink_telemetry(ros_context):
+    import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import SingleThreadedExecutor
-
-    import rclpy
 
     udp = free_port()
     command = [str(NODE), "--ros-args", "-p", f"mavlink_urls:=['udpout:127.0.0.1:{udp}']",

@@ -1,5 +1,7 @@
-"""ftop's simulated vehicle, PX4 flavour, faster than real time through MAVLink bytes. The
-behaviours were measured on the PX4 v1.16 SITL (SIH) binary; see also test_sitl_px4_real.py."""
+"""The simulated vehicle, PX4 flavour, faster than real time through MAVLink bytes.
+
+The behaviours were measured on the PX4 v1.16 SITL (SIH) binary; see also test_sitl_px4_real.py.
+"""
 
 from __future__ import annotations
 

@@ -48,8 +48,10 @@ class Harness:
     def run(self, duration: float, *, step: float = 0.02,
             every: Callable[[float], None] | None = None, every_period: float = 0.1,
             until: Callable[[], bool] | None = None) -> bool:
-        """Advance ``duration`` seconds; ``every(t)`` is called every ``every_period`` s
-        (e.g. to stream setpoints). Stops early, returning True, once ``until()`` holds."""
+        """Advance ``duration`` seconds (stopping early, returning True, once ``until()``).
+
+        ``every(t)`` is called every ``every_period`` s (e.g. to stream setpoints).
+        """
         end = self.time + duration
         next_call = self.time
         while self.time < end - 1e-9:

@@ -117,6 +117,7 @@ class Endpoint:
     spec: EndpointSpec
 
     def sockets(self) -> list[socket.socket]:
+        """Sockets to wait on for reading."""
         raise NotImplementedError
 
     def receive(self, ready: set[socket.socket]) -> Iterator[Any]:
@@ -124,9 +125,11 @@ class Endpoint:
         raise NotImplementedError
 
     def send(self, data: bytes) -> None:
+        """Send MAVLink bytes to the peer(s); never blocks."""
         raise NotImplementedError
 
     def close(self) -> None:
+        """Close every socket."""
         raise NotImplementedError
 
     @property
@@ -158,9 +161,11 @@ class UdpEndpoint(Endpoint):
         self._stream = _Stream()
 
     def sockets(self) -> list[socket.socket]:
+        """The one UDP socket."""
         return [self.sock]
 
     def receive(self, ready: set[socket.socket]) -> Iterator[Any]:
+        """Decoded messages of every datagram waiting (udpin: the sender becomes the peer)."""
         if self.sock not in ready:
             return
         while True:
@@ -175,6 +180,7 @@ class UdpEndpoint(Endpoint):
             yield from self._stream.decode(data)
 
     def send(self, data: bytes) -> None:
+        """Send to the peer (nothing before udpin has heard from one)."""
         if self.peer is None:
             return
         try:
@@ -183,10 +189,12 @@ class UdpEndpoint(Endpoint):
             pass  # nobody listening (yet): UDP drops it, as a radio link would
 
     def close(self) -> None:
+        """Close the socket."""
         self.sock.close()
 
     @property
     def peers(self) -> int:
+        """1 once a peer address is known, else 0."""
         return 0 if self.peer is None else 1
 
 
@@ -207,9 +215,11 @@ class TcpServerEndpoint(Endpoint):
         self.clients: dict[socket.socket, _Stream] = {}
 
     def sockets(self) -> list[socket.socket]:
+        """The listening socket and every client."""
         return [self.listener, *self.clients]
 
     def receive(self, ready: set[socket.socket]) -> Iterator[Any]:
+        """Accept new clients; decoded messages from clients with data (closed ones are dropped)."""
         if self.listener in ready:
             self._accept()
         for sock in [s for s in self.clients if s in ready]:
@@ -245,6 +255,7 @@ class TcpServerEndpoint(Endpoint):
             pass
 
     def send(self, data: bytes) -> None:
+        """Queue for every client and send what the socket takes."""
         for sock, stream in list(self.clients.items()):
             stream.pending += data
             if len(stream.pending) > _MAX_PENDING_BYTES:
@@ -261,12 +272,14 @@ class TcpServerEndpoint(Endpoint):
             del stream.pending[:sent]
 
     def close(self) -> None:
+        """Close the clients and the listener."""
         for sock in list(self.clients):
             self._drop(sock)
         self.listener.close()
 
     @property
     def peers(self) -> int:
+        """Connected clients."""
         return len(self.clients)
 
 

@@ -246,6 +246,7 @@ class Autopilot:
         return now - self.start_time >= self.timing.ready_after
 
     def booted(self, now: float) -> bool:
+        """Start-up has completed (seconds ``now`` on the autopilot's time)."""
         return now - self.start_time >= self.timing.boot_time
 
     def say(self, severity: int, text: str) -> None:
@@ -253,6 +254,7 @@ class Autopilot:
         self.texts.append((severity, text))
 
     def pop_texts(self) -> list[tuple[int, str]]:
+        """The queued status texts, oldest first; the queue is emptied."""
         out = list(self.texts)
         self.texts.clear()
         return out
@@ -282,9 +284,11 @@ class Autopilot:
                             view) or MavResult.UNSUPPORTED
 
     def setpoint(self, setpoint: Setpoint, now: float, view: VehicleView) -> None:
+        """Take a SET_POSITION_TARGET_LOCAL_NED."""
         raise NotImplementedError
 
     def step(self, now: float, dt: float, view: VehicleView) -> Demand:
+        """Advance the autopilot by ``dt`` s at time ``now``; what the vehicle should do."""
         raise NotImplementedError
 
     def heartbeat(self, now: float) -> tuple[int, int, int]:
@@ -297,6 +301,7 @@ class Autopilot:
 
     @property
     def mode_name(self) -> str:
+        """The current mode's name."""
         raise NotImplementedError
 
 
@@ -316,6 +321,7 @@ class Submode(enum.Enum):
 
     @property
     def echo_mask(self) -> int:
+        """type_mask of the echo in this sub-mode."""
         return 3576 if self in (Submode.TAKEOFF, Submode.POS) else self.value
 
 
@@ -377,9 +383,11 @@ class ArduCopterAutopilot(Autopilot):
     # -- reporting -------------------------------------------------------------------------
     @property
     def mode_name(self) -> str:
+        """The current mode's name (ArduCopter's own names)."""
         return ARDUCOPTER_KNOWN_MODES.get(self.mode, str(self.mode))
 
     def heartbeat(self, now: float) -> tuple[int, int, int]:
+        """(base_mode, custom_mode, system_status) as the SITL reports them."""
         base = MODE_FLAG_CUSTOM_MODE_ENABLED | MODE_FLAG_STABILIZE_ENABLED | \
             MODE_FLAG_MANUAL_INPUT_ENABLED
         if self.mode == ARDUCOPTER_GUIDED:
@@ -390,6 +398,7 @@ class ArduCopterAutopilot(Autopilot):
         return base, self.mode, STATE_ACTIVE if flying else STATE_STANDBY
 
     def position_target(self, now: float) -> PositionTarget | None:
+        """The GUIDED target (sub-mode mask, NED); None outside GUIDED (the real sends none)."""
         if self.mode != ARDUCOPTER_GUIDED:
             return None
         mask = self.submode.echo_mask
@@ -419,6 +428,7 @@ class ArduCopterAutopilot(Autopilot):
     # -- commands --------------------------------------------------------------------------
     def command(self, command: int, params: tuple[float, ...], now: float,
                 view: VehicleView) -> MavResult | None:
+        """DO_SET_MODE, ARM_DISARM, NAV_TAKEOFF, NAV_LAND, RETURN_TO_LAUNCH; None for others."""
         p = tuple(params) + (0.0,) * (7 - len(params))
         if command == CMD_DO_SET_MODE:
             if not int(p[0]) & MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -598,8 +608,10 @@ class ArduCopterAutopilot(Autopilot):
         self._target_time = now
 
     def _start_submode(self, submode: Submode, now: float, view: VehicleView) -> None:
-        """Enter a GUIDED sub-mode: the correction limits are latched, the shaping restarts
-        from the vehicle's state (as ArduCopter's pva_control_start)."""
+        """Enter a GUIDED sub-mode, as ArduCopter's pva_control_start.
+
+        The correction limits are latched and the shaping restarts from the vehicle's state.
+        """
         self.submode = submode
         self._shaper = InputShaper(
             ShapedState.at(view.position, view.velocity),
@@ -612,6 +624,7 @@ class ArduCopterAutopilot(Autopilot):
 
     # -- stepping --------------------------------------------------------------------------
     def step(self, now: float, dt: float, view: VehicleView) -> Demand:
+        """Advance one step: start-up events, arming timers, the phase of flight, the target."""
         if not self._boot_done and self.booted(now):
             self._boot_done = True
             self.say(6, "ArduPilot Ready")
@@ -804,14 +817,17 @@ class Px4Autopilot(Autopilot):
 
     @property
     def mode_name(self) -> str:
-        return PX4_KNOWN_MODES.get(self.mode, "%d/%d" % self.mode)
+        """The shown mode's name (as QGroundControl names PX4 modes)."""
+        return PX4_KNOWN_MODES.get(self.mode, f"{self.mode[0]}/{self.mode[1]}")
 
     @property
     def custom_mode(self) -> int:
+        """HEARTBEAT.custom_mode: main << 16 | sub << 24."""
         main, sub = self.mode
         return (main << 16) | (sub << 24)
 
     def heartbeat(self, now: float) -> tuple[int, int, int]:
+        """(base_mode, custom_mode, system_status)."""
         main, _ = self.mode
         base = MODE_FLAG_CUSTOM_MODE_ENABLED
         if main == PX4_MAIN_AUTO:
@@ -842,9 +858,12 @@ class Px4Autopilot(Autopilot):
             now - self._last_setpoint <= PX4_SIGNAL_TIMEOUT
 
     def _limits(self) -> tuple[HorizontalLimits, VerticalLimits]:
-        """Speed limits of PX4 position control. OFFBOARD setpoints are not smoothed: the
-        acceleration is bounded only by the tilt (flyable acceleration, set in :meth:`step`)
-        and the jerk is high (40 m/s^3, a velocity loop of ~5 /s as PX4's)."""
+        """Speed limits of PX4 position control.
+
+        OFFBOARD setpoints are not smoothed: the acceleration is bounded only by the tilt
+        (flyable acceleration, set in :meth:`step`) and the jerk is high (40 m/s^3, a
+        velocity loop of ~5 /s as PX4's).
+        """
         p = self.parameters
         tilt_accel = 0.9 * GRAVITY * math.tan(math.radians(p["MPC_TILTMAX_AIR"]))
         return (HorizontalLimits(max(p["MPC_XY_VEL_MAX"], 0.1), tilt_accel, 40.0),
@@ -856,6 +875,7 @@ class Px4Autopilot(Autopilot):
     # -- commands --------------------------------------------------------------------------
     def command(self, command: int, params: tuple[float, ...], now: float,
                 view: VehicleView) -> MavResult | None:
+        """DO_SET_MODE (param2 main, param3 sub), ARM_DISARM, NAV_TAKEOFF, NAV_LAND."""
         p = tuple(params) + (0.0,) * (7 - len(params))
         if command == CMD_DO_SET_MODE:
             if not int(p[0]) & MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -875,6 +895,7 @@ class Px4Autopilot(Autopilot):
 
     def set_mode_message(self, base_mode: int, custom_mode: int, now: float,
                          view: VehicleView) -> MavResult:
+        """SET_MODE: custom_mode carries main and sub mode."""
         return self.command(CMD_DO_SET_MODE, (float(base_mode), float((custom_mode >> 16) & 255),
                                               float((custom_mode >> 24) & 255)), now,
                             view) or MavResult.UNSUPPORTED
@@ -924,6 +945,7 @@ class Px4Autopilot(Autopilot):
 
     # -- setpoints -------------------------------------------------------------------------
     def setpoint(self, setpoint: Setpoint, now: float, view: VehicleView) -> None:
+        """Take a setpoint: groups of three axes, LOCAL_NED or BODY_NED (see the class)."""
         if setpoint.frame not in (protocol.FRAME_LOCAL_NED, protocol.FRAME_BODY_NED):
             return  # dropped: does not count as signal (measured with LOCAL_OFFSET_NED)
         self._last_setpoint = now
@@ -958,6 +980,7 @@ class Px4Autopilot(Autopilot):
 
     # -- stepping --------------------------------------------------------------------------
     def step(self, now: float, dt: float, view: VehicleView) -> Demand:
+        """Advance one step: failsafe, mode behaviour, takeoff from the ground, landing."""
         p = self.parameters
         tilt = math.radians(p["MPC_TILTMAX_AIR"])
         if self.phase == Phase.FALLING:

@@ -48,6 +48,7 @@ class ParameterSpec:
 
     @property
     def is_integer(self) -> bool:
+        """Whether the MAVLink type is an integer one."""
         return self.param_type != PARAM_TYPE_REAL32
 
 
@@ -66,6 +67,7 @@ class ParameterTable:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """Parameter names in index order."""
         return self._order
 
     def __contains__(self, name: object) -> bool:
@@ -78,9 +80,11 @@ class ParameterTable:
         return len(self._order)
 
     def spec(self, name: str) -> ParameterSpec:
+        """The specification of ``name``."""
         return self._specs[name]
 
     def index(self, name: str) -> int:
+        """The PARAM_VALUE index of ``name``."""
         return self._order.index(name)
 
     def set(self, name: str, value: float) -> str | None:

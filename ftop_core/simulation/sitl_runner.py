@@ -1,5 +1,7 @@
-"""Real-time runner of a simulated vehicle: steps :class:`SitlVehicle` against a monotonic clock
-and moves its MAVLink bytes over UDP/TCP endpoints (:mod:`ftop_core.mavlink.endpoints`).
+"""Real-time runner of a simulated vehicle.
+
+It steps :class:`SitlVehicle` against a monotonic clock and moves its MAVLink bytes over
+UDP/TCP endpoints (:mod:`ftop_core.mavlink.endpoints`).
 
 One thread does everything (pymavlink objects are not thread-safe): wait for bytes or the next
 tick (``tick`` seconds), answer what arrived, run the physics up to now, send what is due. The
@@ -86,6 +88,7 @@ class VehicleRunner:
             self.close()
 
     def close(self) -> None:
+        """Close the selector and the endpoints."""
         self._selector.close()
         for endpoint in self.endpoints:
             endpoint.close()

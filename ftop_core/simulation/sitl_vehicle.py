@@ -241,14 +241,17 @@ class SitlVehicle:
         self.links[link] = _LinkStreams({m: 1.0 / r for m, r in rates.items()})
 
     def remove_link(self, link: Any) -> None:
+        """Forget a link and its streams."""
         self.links.pop(link, None)
 
     # -- the state -------------------------------------------------------------------------
     def view(self) -> VehicleView:
+        """The state as the autopilot model sees it (ENU)."""
         return VehicleView(self.quad.position[0].copy(), self.quad.velocity[0].copy(),
                            self.heading, self.on_ground)
 
     def truth(self) -> TruthState:
+        """Ground truth now (ENU world, FLU body)."""
         return TruthState(self.time, self.quad.position[0].copy(), self.quad.velocity[0].copy(),
                           Rotation.from_matrix(self._rotation_enu()).as_quat(), self.heading,
                           self.autopilot.armed, self.autopilot.mode_name, self.on_ground)
