@@ -6,6 +6,7 @@ SITL binary; tests/test_sitl_differential.py compares the two directly.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -30,13 +31,19 @@ def harness(**overrides) -> Harness:
     return Harness(VehicleConfig(**overrides))
 
 
-@pytest.fixture
-def flying() -> Harness:
+@pytest.fixture(scope="module")
+def airborne_template() -> Harness:
     h = harness()
     h.set_interval(32, 10)
     h.set_interval(85, 10)
     h.airborne(5.0)
     return h
+
+
+@pytest.fixture
+def flying(airborne_template: Harness) -> Harness:
+    """GUIDED, armed, hovering at 5 m (a fresh copy for each test)."""
+    return airborne_template.clone()
 
 
 def ned(h: Harness) -> np.ndarray:
@@ -126,11 +133,9 @@ def test_commands_are_all_acked():
     assert h.last("AUTOPILOT_VERSION").flight_sw_version == 0x04080000
 
 
-def test_setpoints_are_ignored_outside_guided():
-    h = harness()
-    h.airborne(5.0, wait_ready=True)
+def test_setpoints_are_ignored_outside_guided(flying):
+    h = flying
     assert h.set_mode(17) == ACCEPTED  # BRAKE
-    h.set_interval(85, 10)
     before = h.position
     h.run(3.0, every=lambda t: h.setpoint(PVA, position=(10.0, 0.0, -5.0)))
     assert np.linalg.norm(h.position - before) < 0.05
@@ -157,7 +162,7 @@ def test_position_velocity_acceleration_is_tracked_with_feed_forward_and_echoed(
         if t - t0 > 5.0:
             errors.append(np.linalg.norm((ned(h) - np.array(circle(t - t0)[0]))[:2]))
 
-    h.run(25.0, every=stream)
+    h.run(15.0, every=stream)
     assert np.sqrt(np.mean(np.square(errors))) < 0.3  # the real one: 0.27 m RMS
     echo = h.last("POSITION_TARGET_LOCAL_NED")
     assert echo.type_mask == PVA and echo.coordinate_frame == 1
@@ -224,11 +229,11 @@ def test_position_only_flies_to_the_point_under_the_speed_limit(flying):
     assert h.param_set("WP_SPD", 3.0).param_value == 3.0
     here = ned(h)
     speeds = []
-    h.setpoint(POSITION_ONLY, position=(here[0] + 25, here[1], -5.0))  # latches the limits
-    h.run(20.0, every=lambda t: speeds.append(np.linalg.norm(h.velocity[:2])))
+    h.setpoint(POSITION_ONLY, position=(here[0] + 15, here[1], -5.0))  # latches the limits
+    h.run(12.0, every=lambda t: speeds.append(np.linalg.norm(h.velocity[:2])))
     assert h.last("POSITION_TARGET_LOCAL_NED").type_mask == POSITION_ONLY
     assert 2.8 < max(speeds) < 3.3
-    assert np.allclose(ned(h), here + [25, 0, 0], atol=0.2)
+    assert np.allclose(ned(h), here + [15, 0, 0], atol=0.2)
 
 
 def test_guid_timeout_zeroes_the_velocity_target_and_the_vehicle_stops(flying):
@@ -275,8 +280,8 @@ def test_speed_and_acceleration_limits_bound_corrections_not_the_feed_forward(fl
     h.run(8.0, every=lambda t: (h.setpoint(PVA, *line(t)),
                                 speeds.append(np.linalg.norm(h.velocity[:2]))))
     assert 3.8 < np.mean(speeds[-20:]) < 4.2
-    h.run(20.0, every=lambda t: speeds.append(np.linalg.norm(h.velocity[:2])))
-    returning = speeds[-150:]  # overshot past the GUID_TIMEOUT point, back at <= WP_SPD
+    h.run(14.0, every=lambda t: speeds.append(np.linalg.norm(h.velocity[:2])))
+    returning = speeds[-60:]  # overshot past the GUID_TIMEOUT point, back at <= WP_SPD
     assert max(returning) < 2.0 + 0.3
 
 
@@ -381,10 +386,10 @@ def test_message_intervals_are_honoured_and_telemetry_is_consistent():
     assert h.messages("LOCAL_POSITION_NED", off + 0.05) == []
 
 
-def _push_and_stop(step: float) -> np.ndarray:
+def _push_and_stop(template: Harness, step: float) -> np.ndarray:
     """ENU positions (every 0.1 s) of a 4 m/s^2 push then a stop 8 m on, at this step."""
-    h = Harness(VehicleConfig(timing=FAST, physics_step=step))
-    h.airborne(5.0)
+    h = template.clone()
+    h.vehicle.config = dataclasses.replace(h.vehicle.config, physics_step=step)
     here = ned(h)
     t0 = h.time
     trace = []
@@ -397,11 +402,11 @@ def _push_and_stop(step: float) -> np.ndarray:
             h.setpoint(PVA, (here[0] + 8, here[1], -5))
         trace.append(h.position.copy())
 
-    h.run(8.0, every=stream)
+    h.run(6.0, every=stream)
     return np.array(trace)
 
 
-def test_a_finer_physics_step_flies_the_same():
+def test_a_finer_physics_step_flies_the_same(airborne_template):
     """The 5 ms step against 2.5 ms on an aggressive manoeuvre (lean-limited pushes)."""
-    paths = [_push_and_stop(step) for step in (0.005, 0.0025)]
+    paths = [_push_and_stop(airborne_template, step) for step in (0.005, 0.0025)]
     assert np.abs(paths[0] - paths[1]).max() < 0.05

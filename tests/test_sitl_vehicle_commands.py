@@ -16,6 +16,8 @@ import pytest
 from mavlink_peer import MavlinkPeer
 from ros_helpers import PythonChild, wait_for
 
+from ftop_core.cli import main as cli_main
+
 BIN = Path(sys.executable).parent
 FTOP = BIN / "ftop"
 NODE = BIN / "sitl_vehicle"
@@ -56,24 +58,33 @@ def test_ftop_sitl_vehicle_over_udp_and_tcp_then_a_clean_stop(stop_signal):
     (["--initial-position", "1,2,3"], "EAST,NORTH"),
     (["--system-id", "0"], "system_id"),
 ])
-def test_ftop_sitl_vehicle_bad_arguments(arguments, message):
-    result = subprocess.run([str(FTOP), "sitl-vehicle", *arguments], capture_output=True,
-                            text=True, timeout=30)
+def test_ftop_sitl_vehicle_bad_arguments(arguments, message, capsys):
+    """In-process (the same main() the console script runs); one case below as a process."""
+    try:
+        status = cli_main(["sitl-vehicle", *arguments])
+    except SystemExit as stop:  # argparse's own errors
+        status = stop.code
+    assert status == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("ftop sitl-vehicle: error: ") and message in lines[0]
+
+
+def test_ftop_sitl_vehicle_bad_argument_as_a_process():
+    result = subprocess.run([str(FTOP), "sitl-vehicle", "--ready-after", "-1"],
+                            capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert lines[-1].startswith("ftop sitl-vehicle: error: ") and message in lines[-1]
-    assert "Traceback" not in result.stderr
+    assert result.stderr.strip() == (
+        "ftop sitl-vehicle: error: ready_after must be finite and >= 0 s, got -1.0")
 
 
-def test_ftop_sitl_vehicle_port_in_use():
+def test_ftop_sitl_vehicle_port_in_use(capsys):
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen(1)
         port = taken.getsockname()[1]
-        result = subprocess.run([str(FTOP), "sitl-vehicle", "--mavlink", f"tcpin:127.0.0.1:{port}"],
-                                capture_output=True, text=True, timeout=30)
-    assert result.returncode == 2
-    assert result.stderr.strip().endswith("Address already in use")
+        assert cli_main(["sitl-vehicle", "--mavlink", f"tcpin:127.0.0.1:{port}"]) == 2
+    assert capsys.readouterr().err.strip().endswith("Address already in use")
 
 
 def test_ros_node_publishes_the_true_pose_matching_its_mavlink_telemetry(ros_context):

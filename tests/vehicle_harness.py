@@ -7,6 +7,7 @@ is what would cross the wire. Time is a number the harness advances (no clock, n
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from typing import Any
@@ -29,6 +30,29 @@ class Harness:
         self._to_vehicle = mavlink2.MAVLink(None)
         self._from_vehicle = mavlink2.MAVLink(None)
         self.log: list[tuple[float, Any]] = []
+
+    def clone(self) -> Harness:
+        """An independent copy of this harness and its vehicle (the log is not copied).
+
+        pymavlink's MAVLink objects cannot be deep-copied; the copy gets new ones (message
+        sequence numbers restart, which no test looks at).
+        """
+        vehicle = self.vehicle
+        saved = (vehicle._encoder, self._gcs, self._to_vehicle, self._from_vehicle, self.log)
+        vehicle._encoder = self._gcs = self._to_vehicle = self._from_vehicle = None
+        self.log = []
+        try:
+            twin = copy.deepcopy(self)
+        finally:
+            (vehicle._encoder, self._gcs, self._to_vehicle, self._from_vehicle,
+             self.log) = saved
+        config = vehicle.config
+        twin.vehicle._encoder = mavlink2.MAVLink(None, srcSystem=config.system_id,
+                                                 srcComponent=config.component_id)
+        twin._gcs = mavlink2.MAVLink(None, srcSystem=245, srcComponent=191)
+        twin._to_vehicle = mavlink2.MAVLink(None)
+        twin._from_vehicle = mavlink2.MAVLink(None)
+        return twin
 
     # -- plumbing --------------------------------------------------------------------------
     def _wire_from_vehicle(self, message: Any) -> Any:
