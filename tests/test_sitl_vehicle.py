@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from scipy.spatial.transform import Rotation
 from vehicle_harness import Harness
 
 from ftop_core.mavlink import frames
@@ -410,3 +411,36 @@ def test_a_finer_physics_step_flies_the_same(airborne_template):
     """The 5 ms step against 2.5 ms on an aggressive manoeuvre (lean-limited pushes)."""
     paths = [_push_and_stop(airborne_template, step) for step in (0.005, 0.0025)]
     assert np.abs(paths[0] - paths[1]).max() < 0.05
+
+
+def test_rtl_climbs_returns_to_the_origin_and_lands(flying):
+    h = flying
+    h.param_set("RTL_ALT_M", 6.0)
+    h.run(6.0, every=lambda t: h.setpoint(POSITION_ONLY, position=(8.0, 0.0, -5.0)))
+    assert h.command(20) == ACCEPTED  # NAV_RETURN_TO_LAUNCH
+    assert h.heartbeat().custom_mode == 6
+    heights = []
+    assert h.run(40.0, every=lambda t: heights.append(h.position[2]),
+                 until=lambda: not h.heartbeat().base_mode & 128)
+    assert max(heights) == pytest.approx(6.0, abs=0.1)
+    assert np.linalg.norm(h.position) < 0.5  # landed at home
+
+
+def test_other_telemetry_is_consistent():
+    h = harness(initial_position=(10.0, 20.0), initial_yaw=0.3)
+    h.run(2.1)
+    for message_id in (31, 30, 24, 74, 242):
+        assert h.command(512, message_id) == ACCEPTED
+    quaternion = h.last("ATTITUDE_QUATERNION")
+    euler = Rotation.from_quat([quaternion.q2, quaternion.q3, quaternion.q4, quaternion.q1])
+    roll, pitch, yaw = euler.as_euler("xyz")  # extrinsic xyz == intrinsic ZYX
+    attitude = h.last("ATTITUDE")
+    assert (roll, pitch, yaw) == pytest.approx((attitude.roll, attitude.pitch, attitude.yaw),
+                                               abs=1e-6)
+    assert attitude.yaw == pytest.approx(math.pi / 2 - 0.3)
+    gps, home, hud = h.last("GPS_RAW_INT"), h.last("HOME_POSITION"), h.last("VFR_HUD")
+    assert gps.fix_type >= 3 and gps.satellites_visible > 0
+    glob = h.vehicle._global_position(h.time)
+    assert (gps.lat, gps.lon) == (glob.lat, glob.lon)
+    assert (home.latitude, home.longitude, home.altitude) == (-353632610, 1491652300, 584000)
+    assert hud.heading == round(math.degrees(math.pi / 2 - 0.3)) and hud.alt == 584.0
