@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from ftop_core.simulation.shaping import (
@@ -18,8 +18,8 @@ from ftop_core.simulation.shaping import (
     InputShaper,
     ShapedState,
     VerticalLimits,
+    damped_correction,
     sqrt_correction,
-    stopping_point,
 )
 
 H = HorizontalLimits(speed=10.0, acceleration=2.5, jerk=5.0)
@@ -41,19 +41,26 @@ def test_sqrt_correction_is_continuous_monotone_and_never_overshoots(error, gain
     assert above == pytest.approx(below, rel=1e-6)
 
 
-@settings(max_examples=30, deadline=None)
-@given(speed=st.floats(0.05, 9.5), heading=st.floats(-math.pi, math.pi))
-def test_stopping_point_is_where_the_square_root_law_stops(speed, heading):
-    """The braking law asks, at the predicted stopping point, for the speed we had.
+@given(error=st.floats(0.01, 100), closing=st.floats(-20, 20), gain=st.floats(0.5, 10),
+       accel=st.floats(0.5, 10))
+def test_damped_correction_adds_the_laws_own_rate(error, closing, gain, accel):
+    """Against a finite difference of the square-root law along the closing rate."""
+    h = 1e-6
+    slope = (sqrt_correction(error + h, gain, accel, 0.0)
+             - sqrt_correction(error - h, gain, accel, 0.0)) / (2 * h)
+    expected = max(0.0, sqrt_correction(error, gain, accel, 0.0) + slope * closing / gain)
+    assert damped_correction(error, closing, gain, accel, 0.0) == pytest.approx(
+        expected, rel=1e-4, abs=1e-6)
+    assert damped_correction(-error, closing, gain, accel, 0.0) == pytest.approx(
+        -expected, rel=1e-4, abs=1e-6)
 
-    Brute force over speeds and headings: the point is on the law's own braking curve.
-    """
-    velocity = np.array([speed * math.cos(heading), speed * math.sin(heading), 0.0])
-    stop = stopping_point(np.zeros(3), velocity, H, V)
-    distance = float(np.linalg.norm(stop[:2]))
-    asked = sqrt_correction(distance, H.jerk / H.acceleration, H.acceleration, 0.0)
-    assert asked == pytest.approx(speed, rel=1e-9)
-    assert np.allclose(stop[:2] / distance, velocity[:2] / speed)
+
+def test_a_far_target_is_reached_without_overshoot():
+    """Critical damping of the corrections (the plain square-root law overshoots ~16 %)."""
+    shaper = InputShaper(ShapedState.at(np.zeros(3)), H, V)
+    states = _fly(shaper, 30.0, lambda t: (np.array([0.0, 0.0, 5.0]), np.zeros(3), np.zeros(3)))
+    assert max(s.position[2] for s in states) < 5.0 + 0.05
+    assert states[-1].position[2] == pytest.approx(5.0, abs=1e-3)
 
 
 def _fly(shaper: InputShaper, seconds: float, target, *, limit_total: bool = True):

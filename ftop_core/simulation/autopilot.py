@@ -311,18 +311,24 @@ class Autopilot:
 
 
 class Submode(enum.Enum):
-    """ArduCopter GUIDED sub-modes and the type_mask of their POSITION_TARGET_LOCAL_NED echo."""
+    """ArduCopter GUIDED sub-modes (their echo type_mask: :data:`ECHO_MASKS`)."""
 
-    TAKEOFF = 3576
-    POS = 3576 + 1  # echo mask 3576 too (value distinct only to keep members apart)
-    POS_VEL_ACCEL = 3072
-    VEL_ACCEL = 3079
-    ACCEL = 3135
+    TAKEOFF = "takeoff"
+    POS = "pos"
+    POS_VEL_ACCEL = "pos_vel_accel"
+    VEL_ACCEL = "vel_accel"
+    ACCEL = "accel"
 
     @property
     def echo_mask(self) -> int:
-        """type_mask of the echo in this sub-mode."""
-        return 3576 if self in (Submode.TAKEOFF, Submode.POS) else self.value
+        """type_mask of the POSITION_TARGET_LOCAL_NED echo in this sub-mode."""
+        return ECHO_MASKS[self]
+
+
+#: POSITION_TARGET_LOCAL_NED type_mask per sub-mode, as the real one sends it: the groups it
+#: does not use are ignored, and yaw / yaw rate always.
+ECHO_MASKS = {Submode.TAKEOFF: 3576, Submode.POS: 3576, Submode.POS_VEL_ACCEL: 3072,
+              Submode.VEL_ACCEL: 3079, Submode.ACCEL: 3135}
 
 
 class Phase(enum.Enum):
@@ -481,8 +487,6 @@ class ArduCopterAutopilot(Autopilot):
             self._start_submode(Submode.VEL_ACCEL, now, view)
             self._target_velocity[:] = 0.0
             self._target_acceleration[:] = 0.0
-        if self.phase == Phase.FLYING and self.mode != ARDUCOPTER_GUIDED:
-            self.landed_state = LandedState.IN_AIR
 
     def _arm_command(self, arm: float, force: bool, now: float) -> MavResult:
         if arm == 0.0:

@@ -46,7 +46,6 @@ __all__ = [
     "InputShaper",
     "sqrt_correction",
     "damped_correction",
-    "stopping_point",
 ]
 
 
@@ -134,33 +133,6 @@ def damped_correction(error: float, closing_rate: float, gain: float, accel_limi
     if dt > 0:
         corrected = min(corrected, magnitude / dt)
     return math.copysign(corrected, error)
-
-
-def stopping_point(position: np.ndarray, velocity: np.ndarray,
-                   horizontal: HorizontalLimits, vertical: VerticalLimits) -> np.ndarray:
-    """Where the square-root law of :func:`sqrt_correction` brings ``velocity`` to rest (ENU, m).
-
-    It inverts that law: ``v / k`` inside the linear range, ``v^2 / (2 a) + a / (2 k^2)``
-    beyond it, with ``k = j_max / a_max`` of each axis group.
-    """
-    out = np.array(position, dtype=float)
-    horizontal_speed = math.hypot(velocity[0], velocity[1])
-    if horizontal_speed > 0:
-        accel = horizontal.correction_acceleration
-        distance = _braking_distance(horizontal_speed, horizontal.jerk / accel, accel)
-        out[:2] += np.asarray(velocity[:2]) / horizontal_speed * distance
-    if velocity[2] != 0:
-        distance = _braking_distance(abs(velocity[2]), vertical.jerk / vertical.acceleration,
-                                     vertical.acceleration)
-        out[2] += math.copysign(distance, velocity[2])
-    return out
-
-
-def _braking_distance(speed: float, gain: float, accel: float) -> float:
-    linear_speed = accel / gain
-    if speed <= linear_speed:
-        return speed / gain
-    return speed * speed / (2.0 * accel) + 0.5 * accel / (gain * gain)
 
 
 def _limit_norm(vector: np.ndarray, limit: float) -> np.ndarray:

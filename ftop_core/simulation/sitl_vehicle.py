@@ -240,10 +240,6 @@ class SitlVehicle:
         rates = DEFAULT_RATES[self.config.flavour]
         self.links[link] = _LinkStreams({m: 1.0 / r for m, r in rates.items()})
 
-    def remove_link(self, link: Any) -> None:
-        """Forget a link and its streams."""
-        self.links.pop(link, None)
-
     # -- the state -------------------------------------------------------------------------
     def view(self) -> VehicleView:
         """The state as the autopilot model sees it (ENU)."""
@@ -617,7 +613,7 @@ class SitlVehicle:
         if isinstance(self.autopilot, ArduCopterAutopilot):
             capabilities, version = 64495, 0x04080000  # what V4.8.0-dev reports
         else:
-            capabilities, version = 64495, 0x010F00FF
+            capabilities, version = 64495, 0x011000FF  # 1.16.0 release
         return mavlink2.MAVLink_autopilot_version_message(
             capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
             self.config.system_id, [0] * 18)
