@@ -12,6 +12,7 @@ CONSOLE_SCRIPTS = [
     "planner_node = ftop_ros.planner_node:main",
     "estimator_node = ftop_ros.estimator_node:main",
     "synthetic_field = ftop_ros.synthetic_field:main",
+    "sitl_vehicle = ftop_ros.sitl_vehicle:main",
 ]
 
 setup(
