@@ -77,7 +77,7 @@ def test_colcon_build_installs_both_packages_where_ros2_run_looks(workspace):
         timeout=BUILD_TIMEOUT,
     )
     install = workspace / "install"
-    for executable in ("planner_node", "estimator_node", "synthetic_field", "ftop"):
+    for executable in ("planner_node", "estimator_node", "synthetic_field", "sitl_vehicle", "ftop"):
         path = install / "ftop_ros" / "lib" / "ftop_ros" / executable
         assert path.is_file() and path.stat().st_mode & 0o111, path
     share = install / "ftop_ros" / "share" / "ftop_ros"
