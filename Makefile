@@ -1,6 +1,8 @@
 # ftop: build, install and test everything inside a local virtual environment (.venv).
 #
 #   make test      venv + messages + package install + lint + pytest (what CI runs)
+#   make demo      fly a whole monitoring mission over MAVLink and report on it (ftop_demo);
+#                  AUTOPILOT=arducopter flies a real ArduCopter SITL; DEMO_ARGS="..." for more
 #   make venv      .venv with the pinned wheels of requirements-dev.txt
 #   make msgs      build and install msg_defs/ (ament_cmake package ftop_msgs) into .venv
 #   make install   pip install this package (ftop_core + ftop_ros, non-editable) into .venv
@@ -31,7 +33,7 @@ PKG_DIRS := $(wildcard ftop_core ftop_ros config launch resource)
 PKG_SOURCES := package.xml setup.py setup.cfg \
 	$(shell find $(PKG_DIRS) -not -path '*/__pycache__*' -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: all test venv msgs install lint pytest clean lock
+.PHONY: all test demo venv msgs install lint pytest clean lock
 .DELETE_ON_ERROR:
 
 all: test
@@ -52,6 +54,12 @@ pytest: install
 	@echo "== pytest"
 	PYTHONSAFEPATH=1 tests/in_private_netns.sh $(PY) -m pytest -p no:cacheprovider $(PYTEST_ARGS) \
 		$(TEST_PATHS)
+
+# The demo sets up what is missing (venv, messages, package), then flies (about 3 minutes).
+AUTOPILOT ?= sitl_vehicle
+DEMO_ARGS ?=
+demo: install
+	$(VENV)/bin/ftop_demo --autopilot $(AUTOPILOT) $(DEMO_ARGS)
 
 venv: $(STAMPS)/venv
 msgs: $(STAMPS)/msgs

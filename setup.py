@@ -13,6 +13,7 @@ CONSOLE_SCRIPTS = [
     "estimator_node = ftop_ros.estimator_node:main",
     "synthetic_field = ftop_ros.synthetic_field:main",
     "sitl_vehicle = ftop_ros.sitl_vehicle:main",
+    "ftop_demo = ftop_ros.demo:main",
 ]
 
 setup(

@@ -6,21 +6,24 @@ the setpoints sent, when the tracker was tracking, the estimator's per-POI estim
 sample instants, and (with a synthetic field) the true values. Every figure is recomputed here
 from those records, independently of what the nodes say about themselves:
 
-- **Loops.** A trajectory's loop windows are ``[s + D + j T, s + D + (j + 1) T)`` (start ``s``,
-  transition ``D``, period ``T``: the timing contract of ftop_msgs/Trajectory), complete ones
-  only, before the next trajectory starts. Coverage of a loop: the share of the trajectory's
-  POIs observed at least once at a sample instant inside it, from the flown position at that
-  instant (interpolated between poses; x-y distance <= radius, as the planner counts).
+- **Loops.** A trajectory's loop begins at ``s + D`` (start ``s``, transition ``D``: the timing
+  contract of ftop_msgs/Trajectory) and lasts until the next trajectory starts; its loop windows
+  are consecutive periods ``T`` from the first instant of it flown while tracking (after
+  take-off and the join), complete ones within tracking only. Coverage of a loop: the share of
+  the trajectory's POIs observed at least once at a sample instant inside it, from the flown
+  position at that instant (interpolated between poses; x-y distance <= radius, as the planner
+  counts).
 - **Variance vs bound.** For each POI of a trajectory, the largest of the estimator's prior
   variance (the largest over each sample interval) from just after the POI's first observation
-  on that trajectory's loop until the trajectory is replaced, against the planner's bound for
-  that POI (the steady-state peak at the worst sampling phase). Before its first observation the
-  variance carries the previous trajectory's history (or the initial variance) and is not the
-  plan's to answer for. The first update also starts from that history, so the peak before the
-  next visit overshoots the steady state by ``(p_1 - p*) / P*`` (first posterior minus the
-  steady-state one, over the bound): at most ``(v / d - p*) / P*`` for d observations, a few per
-  cent when v is comparable with the bound; it fades by a factor ``(p* / P*)^2`` per loop. The
-  criteria's margin covers it (and the phase shifts of real tracking).
+  on that trajectory's tracked loop until the trajectory is replaced (or tracking ends),
+  against the planner's bound for that POI (the steady-state peak at the worst sampling phase).
+  Before its first observation the variance carries the previous trajectory's history (or the
+  initial variance) and is not the plan's to answer for. The first update also starts from
+  that history, so the peak before the next visit overshoots the steady state by
+  ``(p_1 - p*) / P*`` (first posterior minus the steady-state one, over the bound): roughly
+  ``(v / d - p*) / P*`` after a long gap, a few per cent when v is not small against the bound;
+  the excess shrinks by about ``(p* / P*)^2`` per loop. The criteria's margin covers it (and
+  the phase shifts of real tracking).
 - **Tracking.** Horizontal distance between the pose and the trajectory in force at the pose's
   time, while the tracker was tracking (not during take-off or the join).
 - **Switches.** At each replan, the largest step between consecutive setpoints within one second
@@ -212,17 +215,40 @@ def _plan_ends(record: MissionRecord) -> list[float]:
     return ends + [float(record.end)]
 
 
-def _loops(record: MissionRecord) -> list[LoopReport]:
-    loops = []
+def _tracked_spans(record: MissionRecord) -> list[tuple[float, float]]:
+    """Per plan, the stretch of its loop flown while tracking: ``(origin, stop)`` in s.
+
+    The first tracking interval that overlaps the plan's loop (from its loop start until it is
+    replaced), clipped to that. Empty (``origin >= stop``) when the plan was never tracked.
+    """
+    spans = []
     for plan, end in zip(record.plans, _plan_ends(record), strict=True):
+        span = (math.inf, -math.inf)
+        for start, stop in record.tracking:
+            origin, finish = max(start, plan.loop_start), min(stop, end)
+            if finish > origin:
+                span = (origin, finish)
+                break
+        spans.append(span)
+    return spans
+
+
+def _loops(record: MissionRecord) -> list[LoopReport]:
+    """Complete loop windows flown while tracking, from the first tracked instant on.
+
+    A window of one period holds every sampling phase of the loop exactly once (the period is
+    a whole number of sample intervals), so a window need not begin at loop time 0.
+    """
+    loops = []
+    for plan, (origin, stop) in zip(record.plans, _tracked_spans(record), strict=True):
         period = plan.trajectory.period
-        inside = (record.sample_time >= plan.loop_start) & (record.sample_time < end)
+        inside = (record.sample_time >= origin) & (record.sample_time < stop)
         times = record.sample_time[inside]
         observed = _observed(_interpolate(times, record.pose_time, record.pose_position),
                              plan.pois)
         index = 0
-        while plan.loop_start + (index + 1) * period <= end + 1e-9:
-            start = plan.loop_start + index * period
+        while origin + (index + 1) * period <= stop + 1e-9:
+            start = origin + index * period
             window = (times >= start) & (times < start + period)
             seen = observed[window].any(axis=0) if np.any(window) else np.zeros(len(plan.pois),
                                                                                dtype=bool)
@@ -238,8 +264,8 @@ def _loops(record: MissionRecord) -> list[LoopReport]:
 def _flown_peaks(record: MissionRecord) -> dict[int, dict[str, float]]:
     """Flown peak variance per trajectory and POI (see the module docstring)."""
     peaks: dict[int, dict[str, float]] = {}
-    for plan, end in zip(record.plans, _plan_ends(record), strict=True):
-        inside = (record.sample_time >= plan.loop_start) & (record.sample_time < end)
+    for plan, (origin, stop) in zip(record.plans, _tracked_spans(record), strict=True):
+        inside = (record.sample_time >= origin) & (record.sample_time < stop)
         times = record.sample_time[inside]
         observed = _observed(_interpolate(times, record.pose_time, record.pose_position),
                              plan.pois)
