@@ -1,0 +1,259 @@
+"""The tracker without ROS: the MAVLink link, the flight state machine and the approach planner.
+
+:class:`Tracker` wires :class:`.connection.MavlinkLink` (the I/O thread) to
+:class:`.flight.FlightController`: at every setpoint tick, in the I/O thread, it reads the
+link's telemetry (converted to ENU by :mod:`.frames`), runs one controller step at the time of
+the caller's clock (tracker_node passes the ROS node clock, so ``use_sim_time`` works), sends
+the step's commands and parameter reads, hands approach plans to a worker thread (an SOCP must
+not delay the setpoint stream), and returns the step's setpoint to the link, which writes it as
+SET_POSITION_TARGET_LOCAL_NED. Each tick ends with a :class:`TickRecord` for the caller (the
+node publishes pose, setpoint, tracking error and state from it).
+
+Thread-safe methods: :meth:`Tracker.submit_trajectory`, :meth:`Tracker.set_stale`,
+:meth:`Tracker.request_exit`, :meth:`Tracker.exit_status`, :meth:`Tracker.latest`.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from .connection import DEFAULT_MESSAGE_RATES, MavlinkLink, ParameterResult, Telemetry
+from .flight import (
+    ApproachOutcome,
+    ApproachRequest,
+    ExitStatus,
+    FlightConfig,
+    FlightController,
+    Observation,
+    TrackerStatus,
+    VehicleView,
+)
+from .frames import ned_to_enu, yaw_ned_to_enu
+from .manoeuvres import plan_approach
+from .schedule import ScheduledTrajectory
+from .setpoint import SetpointEnu, SetpointNed, to_ned
+
+__all__ = ["TickRecord", "Tracker", "vehicle_view"]
+
+
+def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
+    """The controller's view (ENU) of a telemetry snapshot; None while the link is down."""
+    if not telemetry.link_up or telemetry.autopilot is None:
+        return None
+    position = velocity = None
+    age = float("inf")
+    if telemetry.position_ned is not None and telemetry.position_time is not None:
+        position = ned_to_enu(telemetry.position_ned)
+        velocity = ned_to_enu(telemetry.velocity_ned)
+        age = max(0.0, telemetry.time - telemetry.position_time)
+    yaw = yaw_ned_to_enu(telemetry.attitude[2]) if telemetry.attitude is not None else None
+    target = telemetry.target
+    return VehicleView(
+        autopilot=int(telemetry.autopilot),
+        custom_mode=int(telemetry.custom_mode),
+        armed=telemetry.armed,
+        landed_state=telemetry.landed_state,
+        position=position,
+        velocity=velocity,
+        position_age=age,
+        fresh=telemetry.position_fresh(fresh_age),
+        yaw=yaw,
+        session=(telemetry.link_changes + 1) // 2,
+        target_type_mask=None if target is None else target.type_mask,
+        target_position=None if target is None else ned_to_enu(target.position),
+    )
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """One setpoint tick: when (tracker clock), what was sent, the status, the telemetry."""
+
+    time: float
+    setpoint: SetpointEnu | None
+    status: TrackerStatus
+    telemetry: Telemetry
+    vehicle: VehicleView | None
+
+
+class _ApproachWorker:
+    """Plans approaches in a thread of its own; the newest request supersedes older ones."""
+
+    def __init__(self) -> None:
+        self._condition = threading.Condition()
+        self._pending: ApproachRequest | None = None
+        self._results: collections.deque[ApproachOutcome] = collections.deque()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name="ftop-approach", daemon=True)
+        self._thread.start()
+
+    def submit(self, request: ApproachRequest) -> None:
+        with self._condition:
+            self._pending = request
+            self._condition.notify()
+
+    def take(self) -> list[ApproachOutcome]:
+        results = []
+        while self._results:
+            results.append(self._results.popleft())
+        return results
+
+    def stop(self) -> None:
+        with self._condition:
+            self._stopping = True
+            self._condition.notify()
+        self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._condition:
+                while self._pending is None and not self._stopping:
+                    self._condition.wait()
+                if self._stopping:
+                    return
+                request, self._pending = self._pending, None
+            try:
+                approach = plan_approach(
+                    request.start, request.start_time, request.reference, request.limits,
+                    vertical_speed_max=request.vertical_speed_max,
+                )
+                outcome = ApproachOutcome(request.request_id, approach)
+            except Exception as error:  # noqa: BLE001 - reported, never fatal
+                outcome = ApproachOutcome(request.request_id, None, str(error))
+            self._results.append(outcome)
+
+
+class Tracker:
+    """A running tracker (see the module docstring).
+
+    Args:
+        url: pymavlink connection string.
+        system_id, component_id: our MAVLink ids.
+        config: the state machine's settings (its ``setpoint_period`` sets the tick rate).
+        clock: the tracker's clock, s (the ROS node clock in tracker_node).
+        on_tick: called in the I/O thread with every :class:`TickRecord`.
+        message_rates, link_timeout: passed to :class:`.connection.MavlinkLink`.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        system_id: int,
+        component_id: int,
+        config: FlightConfig,
+        clock: Callable[[], float] = time.time,
+        on_tick: Callable[[TickRecord], None] | None = None,
+        message_rates: Mapping[int, float] = DEFAULT_MESSAGE_RATES,
+        link_timeout: float = 3.0,
+    ) -> None:
+        self.config = config
+        self._clock = clock
+        self._on_tick = on_tick
+        self._controller = FlightController(config)
+        self._trajectories: collections.deque[ScheduledTrajectory] = collections.deque()
+        self._parameters: collections.deque[ParameterResult] = collections.deque()
+        self._tokens: set[int] = set()
+        self._stale = False
+        self._exit_request: str | None = None
+        self._exit_status = ExitStatus(False, False, "")
+        self._latest: TickRecord | None = None
+        self._evaluated_at = 0.0
+        #: Seconds from the start of a tick (trajectory evaluation) to the setpoint's bytes
+        #: written to the socket, last 2000 ticks (for benchmarks).
+        self.latencies: collections.deque[float] = collections.deque(maxlen=2000)
+        self._worker = _ApproachWorker()
+        self.link = MavlinkLink(
+            url,
+            system_id=system_id,
+            component_id=component_id,
+            on_tick=self._tick,
+            tick_rate_hz=1.0 / config.setpoint_period,
+            on_setpoint_sent=self._sent,
+            message_rates=message_rates,
+            link_timeout=link_timeout,
+        )
+
+    def start(self) -> Tracker:
+        """Start the I/O thread."""
+        self.link.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the I/O thread and the approach worker."""
+        self.link.stop()
+        self._worker.stop()
+
+    def submit_trajectory(self, entry: ScheduledTrajectory) -> None:
+        """A trajectory received (thread-safe); it is judged and scheduled at the next tick."""
+        self._trajectories.append(entry)
+
+    def set_stale(self, stale: bool) -> None:
+        """Whether the trajectory source is stale (thread-safe)."""
+        self._stale = bool(stale)
+
+    def request_exit(self, action: str) -> None:
+        """Start the on-exit action (thread-safe); poll :meth:`exit_status`."""
+        if action not in ("hold", "land"):
+            raise ValueError(f"on_exit must be hold or land, got {action!r}")
+        self._exit_request = action
+
+    def exit_status(self) -> ExitStatus:
+        """The on-exit action's progress (thread-safe)."""
+        return self._exit_status
+
+    def latest(self) -> TickRecord | None:
+        """The last tick's record (thread-safe)."""
+        return self._latest
+
+    # ------------------------------------------------------------------------ I/O thread
+
+    def _tick(self, link_now: float) -> SetpointNed | None:
+        self._evaluated_at = self.link.now()
+        now = self._clock()
+        telemetry = self.link.telemetry()
+        vehicle = vehicle_view(telemetry, self.config.fresh_age)
+        if self._exit_request is not None:
+            self._controller.request_exit(self._exit_request)
+        results = [r for r in self.link.take_command_results() if r.token in self._tokens]
+        for result in results:
+            self._tokens.discard(result.token)
+        parameters = None
+        while self._parameters:
+            parameters = dict(self._parameters.popleft().values)
+        trajectories = []
+        while self._trajectories:
+            trajectories.append(self._trajectories.popleft())
+        step = self._controller.update(
+            Observation(
+                now=now,
+                vehicle=vehicle,
+                command_results=results,
+                parameters=parameters,
+                approaches=self._worker.take(),
+                trajectories=trajectories,
+                stale=self._stale,
+            )
+        )
+        for command in step.commands:
+            self._tokens.add(self.link.submit_command(command))
+        if step.read_parameters:
+            self.link.request_parameters(step.read_parameters, self._parameters.append)
+        if step.approach is not None:
+            self._worker.submit(step.approach)
+        self._exit_status = self._controller.exit_status()
+        record = TickRecord(now, step.setpoint, step.status, telemetry, vehicle)
+        self._latest = record
+        if self._on_tick is not None:
+            self._on_tick(record)
+        if step.setpoint is None:
+            return None
+        return to_ned(step.setpoint)
+
+    def _sent(self, setpoint: object, sent_at: float) -> None:
+        del setpoint
+        self.latencies.append(sent_at - self._evaluated_at)
+
