@@ -10,6 +10,7 @@ PACKAGE_NAME = "ftop_ros"
 CONSOLE_SCRIPTS = [
     "ftop = ftop_core.cli:main",
     "planner_node = ftop_ros.planner_node:main",
+    "tracker_node = ftop_ros.tracker_node:main",
 ]
 
 setup(

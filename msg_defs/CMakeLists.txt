@@ -23,6 +23,8 @@ set(ftop_msgs_interfaces
   "msg/Trajectory.msg"
   "msg/PlannerStatus.msg"
   "msg/VehicleLimits.msg"
+  "msg/TrackerState.msg"
+  "msg/TrackingError.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

@@ -110,7 +110,9 @@ class FlightConfig:
         join_latency: an approach leaves the hold this long after it was requested.
         vertical_speed_max: vertical speed bound of approaches and climbs, m/s.
         hold_deceleration: braking deceleration of a hold, m/s^2.
-        fresh_age: a position older than this is not a vehicle state to act on.
+        fresh_age: a position older than this is not a vehicle state to start from.
+        state_timeout: while flying, a gap in the positions up to this long is ridden out
+            (the setpoints do not depend on them); longer, and the tracker stops sending.
         mode_settle_s: the guided mode must be seen this long before arming.
         retry_s: wait before repeating a refused or unanswered mode / arm request.
         max_mode_requests, max_arm_requests, max_takeoff_attempts: give up after these.
@@ -141,6 +143,7 @@ class FlightConfig:
     exit_timeout: float = 10.0
     airborne_altitude: float = 1.0
     setpoint_lead: float = 0.0
+    state_timeout: float = 2.0
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_CHOICES:
@@ -237,6 +240,7 @@ class Observation:
         approaches: approach plans finished since the last step.
         trajectories: trajectories received since the last step.
         stale: the trajectory source is stale (the node decides: planner gone, clock stopped).
+        errors: errors found outside the controller (e.g. a malformed trajectory message).
     """
 
     now: float
@@ -246,6 +250,7 @@ class Observation:
     approaches: Sequence[ApproachOutcome] = ()
     trajectories: Sequence[ScheduledTrajectory] = ()
     stale: bool = False
+    errors: Sequence[str] = ()
 
 
 @dataclass(frozen=True)
@@ -385,16 +390,24 @@ class FlightController:
             self._link_down(obs.now)
         else:
             if vehicle.session != self._session:
+                # a reconnection: whatever was flown, start again from a fresh vehicle state
                 self._session = vehicle.session
                 self._awaiting.clear()
                 self._clear_source()
+                if self.phase in (*_FLYING, "taking_off"):
+                    self.phase = "waiting"
+                    self._startup = None
             autopilot = self._resolve_autopilot(vehicle)
         if vehicle is not None and autopilot is not None:
             if self._limits_session != vehicle.session:
                 self._limits_session = vehicle.session
                 step.read_parameters = autopilot.limit_parameter_names()
             self._judge(obs.now)
-            if not vehicle.fresh or vehicle.position is None:
+            flying = self.phase in (*_FLYING, "exiting") or (
+                self.phase == "taking_off" and self._commanding)
+            brief_gap = flying and vehicle.position is not None and (
+                vehicle.position_age <= self.config.state_timeout)
+            if not (vehicle.fresh or brief_gap) or vehicle.position is None:
                 self._no_state(obs.now, vehicle)
             elif self._exit_action is not None:
                 self._exit_step(obs, vehicle, autopilot, step)
@@ -436,6 +449,8 @@ class FlightController:
                 self._approach = outcome.approach
                 self._approach_schedule = request.schedule
         self._unjudged.extend(obs.trajectories)
+        if obs.errors:
+            self._last_error = obs.errors[-1]
 
     def _judge(self, now: float) -> None:
         """Accept or refuse received trajectories once the autopilot's limits are known."""
@@ -444,14 +459,16 @@ class FlightController:
         for entry in self._unjudged:
             violations = check_limits(entry.usage, self._limits) if entry.usage else []
             if violations and self.config.limits_check == "refuse":
+                flying = self.phase in ("joining", "tracking", "holding")
+                state = self._source_state(now) if flying else None
                 self._refused = tuple(violations)
                 self._warnings = ()
                 self._schedule = self._schedule.cleared()
                 self._last_error = f"trajectory {entry.trajectory_id} refused: " + "; ".join(
                     v.describe() for v in violations
                 )
-                if self.phase in ("joining", "tracking", "holding"):
-                    self._hold_from(now, self._source_state(now), "refused")
+                if flying:
+                    self._hold_from(now, state, "refused")
                 continue
             self._refused = ()
             self._warnings = tuple(violations)
@@ -572,21 +589,26 @@ class FlightController:
         self._approach = None
 
     def _approach_limits(self) -> Limits:
-        """The smaller of the trajectory's limits (declared, else used) and the autopilot's."""
+        """The smaller of the trajectory's declared limits and the autopilot's.
+
+        Never below what the trajectory itself reaches: the approach must match its speed at
+        the join.
+        """
         speeds: list[float] = []
         accelerations: list[float] = []
         entry = self._schedule.latest()
         if entry is not None and entry.declared is not None:
             speeds.append(entry.declared.v_max)
             accelerations.append(entry.declared.a_max)
-        elif entry is not None and entry.usage is not None:
-            speeds.append(max(entry.usage.speed, 1.0))
-            accelerations.append(max(entry.usage.acceleration, 0.5))
         if self._limits is not None:
             speeds += [x for x in (self._limits.v_max,) if x]
             accelerations += [x for x in (self._limits.a_max,
                                           self._limits.lean_acceleration_max) if x]
-        return Limits(min(speeds, default=2.0), min(accelerations, default=1.0))
+        v_max, a_max = min(speeds, default=2.0), min(accelerations, default=1.0)
+        if entry is not None and entry.usage is not None:
+            v_max = max(v_max, entry.usage.speed)
+            a_max = max(a_max, entry.usage.acceleration)
+        return Limits(v_max, a_max)
 
     def _measured(self, vehicle: VehicleView) -> State:
         velocity = vehicle.velocity if vehicle.velocity is not None else np.zeros(3)
@@ -875,7 +897,10 @@ class FlightController:
                 self._join_from(now, State(startup.ground, np.zeros(3), np.zeros(3)), hover)
             self._emit(step, now, vehicle)
             climb_done = self._approach is not None and now >= self._approach.end_time
-        if climb_done and climbed >= config.takeoff_altitude - 0.5 and self._airborne(vehicle):
+        settled = vehicle.velocity is None or abs(float(vehicle.velocity[2])) < 0.5
+        if climb_done and climbed >= config.takeoff_altitude - 0.5 and settled and (
+            self._airborne(vehicle)
+        ):
             startup.stage = "done"
         elif now - startup.climb_started > config.takeoff_timeout:
             self._last_error = (f"the climb did not reach {config.takeoff_altitude:g} m "

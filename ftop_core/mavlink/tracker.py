@@ -10,6 +10,7 @@ SET_POSITION_TARGET_LOCAL_NED. Each tick ends with a :class:`TickRecord` for the
 node publishes pose, setpoint, tracking error and state from it).
 
 Thread-safe methods: :meth:`Tracker.submit_trajectory`, :meth:`Tracker.set_stale`,
+:meth:`Tracker.report_error`, :meth:`Tracker.update_config`,
 :meth:`Tracker.request_exit`, :meth:`Tracker.exit_status`, :meth:`Tracker.latest`.
 """
 
@@ -156,6 +157,7 @@ class Tracker:
         self._controller = FlightController(config)
         self._trajectories: collections.deque[ScheduledTrajectory] = collections.deque()
         self._parameters: collections.deque[ParameterResult] = collections.deque()
+        self._errors: collections.deque[str] = collections.deque(maxlen=10)
         self._tokens: set[int] = set()
         self._stale = False
         self._exit_request: str | None = None
@@ -191,6 +193,15 @@ class Tracker:
         """A trajectory received (thread-safe); it is judged and scheduled at the next tick."""
         self._trajectories.append(entry)
 
+    def report_error(self, error: str) -> None:
+        """An error found by the caller, shown as the status's last error (thread-safe)."""
+        self._errors.append(str(error))
+
+    def update_config(self, config: FlightConfig) -> None:
+        """New settings, used from the next tick on (the tick rate stays as it was)."""
+        self.config = config
+        self._controller.config = config
+
     def set_stale(self, stale: bool) -> None:
         """Whether the trajectory source is stale (thread-safe)."""
         self._stale = bool(stale)
@@ -224,6 +235,9 @@ class Tracker:
         parameters = None
         while self._parameters:
             parameters = dict(self._parameters.popleft().values)
+        errors = []
+        while self._errors:
+            errors.append(self._errors.popleft())
         trajectories = []
         while self._trajectories:
             trajectories.append(self._trajectories.popleft())
@@ -236,6 +250,7 @@ class Tracker:
                 approaches=self._worker.take(),
                 trajectories=trajectories,
                 stale=self._stale,
+                errors=errors,
             )
         )
         for command in step.commands:

@@ -1,0 +1,56 @@
+# State of the ftop tracker node (published latched on `state` at every change and at 1 Hz).
+
+uint8 PHASE_WAITING = 0     # link down, no fresh vehicle state, no trajectory, or the vehicle
+                            # is not in the guided mode, armed and airborne (auto_start off)
+uint8 PHASE_TAKING_OFF = 1  # auto_start: setting the mode, arming, taking off, climbing
+uint8 PHASE_JOINING = 2     # flying an approach from the vehicle's state onto the trajectory
+uint8 PHASE_TRACKING = 3    # flying the trajectory
+uint8 PHASE_HOLDING = 4     # stopped and holding a point (no trajectory, or a stale one)
+uint8 PHASE_REFUSED = 5     # the trajectory exceeds the autopilot's limits (see refused_*)
+uint8 PHASE_PILOT = 6       # the mode was changed by someone else: the tracker stopped
+                            # commanding and never requests the mode again
+uint8 PHASE_EXITING = 7     # the on_exit action (hold or land) is running
+
+# stamp: time of this state (node clock); frame_id: the tracker's frame_id.
+std_msgs/Header header
+
+# MAVLink link to the vehicle: true while the vehicle's HEARTBEAT arrives.
+bool link_up
+
+# "ardupilot", "px4", or "" (not known yet).
+string autopilot
+
+# The vehicle's mode (e.g. GUIDED, OFFBOARD, AUTO.LOITER) and raw HEARTBEAT.custom_mode.
+string mode
+uint32 custom_mode
+
+# HEARTBEAT.base_mode has MAV_MODE_FLAG_SAFETY_ARMED.
+bool armed
+
+# One of the PHASE_ constants, and its name (waiting, taking_off, joining, tracking, holding,
+# refused, pilot, exiting).
+uint8 phase
+string phase_name
+
+# Id of the trajectory being tracked (0 unless phase is PHASE_TRACKING).
+uint64 trajectory_id
+
+# What the tracker is doing or waiting for.
+string message
+
+# The last error (a refused command, a refused trajectory, ...); empty if none yet.
+string last_error
+
+# The last COMMAND_ACK outcome, e.g. "COMPONENT_ARM_DISARM: ACCEPTED": its MAV_CMD and its
+# MAV_RESULT (255: no command yet, or no COMMAND_ACK after every retry).
+string last_command
+uint16 last_command_id
+uint8 last_command_result
+
+# While a trajectory is refused (or flown with limits_check = warn): per violated limit, the
+# quantity ("speed", "acceleration", "lean", "jerk"), what the trajectory reaches and the
+# autopilot's limit (SI: m/s, m/s^2, m/s^3; "lean" compares accelerations with g tan(angle)).
+string[] refused_quantities
+float64[] refused_values
+float64[] refused_limits
+string[] warning_quantities
