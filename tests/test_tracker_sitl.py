@@ -341,8 +341,9 @@ def test_one_loop_is_tracked_within_one_metre(flight):
     errors = flight.horizontal_errors(start, end)
     assert errors.size > 10 * trajectory.period, "too few observer positions"
     rms = float(np.sqrt(np.mean(errors**2)))
+    worst = flight.positions(start, end)[int(np.argmax(errors))][0] - start
     flight.metrics.update(loop_rms_m=round(rms, 3), loop_max_m=round(float(errors.max()), 3),
-                          loop_period_s=trajectory.period)
+                          loop_max_at_s=round(worst, 2), loop_period_s=trajectory.period)
     assert rms <= 1.0, f"horizontal RMS {rms:.3f} m over one loop"
     positions = np.array([p for _, p, _ in flight.positions(start, end)])
     for x, y, _ in POIS:
@@ -506,7 +507,7 @@ def test_sigterm_runs_on_exit_and_exits_zero(flight):
         assert all(m == 4 for m in flight.modes(asked))
         assert echo is not None
     else:
-        # on_exit land: AUTO.LAND
-        mode = flight.observer.last("heartbeat").values[0]
-        assert (mode >> 16) & 0xFF == 4 and (mode >> 24) & 0xFF == 6, hex(mode)
+        # on_exit land: AUTO.LAND (the observer hears it with the next HEARTBEAT)
+        wait_for(lambda: any((m >> 16) & 0xFF == 4 and (m >> 24) & 0xFF == 6
+                             for m in flight.modes(asked)), 5.0, what="PX4 in AUTO.LAND")
     flight.metrics["exit_s"] = round(time.time() - asked, 1)

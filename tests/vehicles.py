@@ -280,6 +280,7 @@ class Observer:
     """
 
     def __init__(self, url: str, *, system_id: int = 250) -> None:
+        os.environ.setdefault("MAVLINK20", "1")
         from pymavlink import mavutil
 
         self.connection = mavutil.mavlink_connection(

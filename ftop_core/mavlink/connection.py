@@ -20,9 +20,12 @@ reads and writes it:
   SET_POSITION_TARGET_LOCAL_NED it returns: the producer and the heartbeat share the thread,
   so if the producer hangs, our heartbeat stops too and the vehicle sees us gone.
 
-Times are seconds of ``clock`` (monotonic by default). Other threads use the thread-safe
-methods (:meth:`telemetry`, :meth:`submit_command`, :meth:`request_parameters`, :meth:`stop`);
-``on_tick`` runs in the I/O thread and may call them too.
+The link speaks MAVLink 2 (pymavlink picks its protocol version from the
+``MAVLINK20`` environment variable when it loads a dialect; importing this module sets it
+unless the process chose otherwise). Times are seconds of ``clock`` (monotonic by
+default). Other threads use the thread-safe methods (:meth:`telemetry`,
+:meth:`submit_command`, :meth:`request_parameters`, :meth:`stop`); ``on_tick`` runs in the
+I/O thread and may call them too.
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ from __future__ import annotations
 import collections
 import math
 import os
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink loads a dialect: MAVLink 2
+
 import re
 import select
 import threading
@@ -76,7 +82,7 @@ DEFAULT_MESSAGE_RATES: Mapping[int, float] = {
     MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
 }
 
-_NETWORK_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([^:\s]+):(\d+)$")
+_NETWORK_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([A-Za-z0-9._-]+):(\d+)$")
 _SERIAL_URL = re.compile(r"^(/dev/[^,\s]+|COM\d+)(,\d+)?$")
 
 
