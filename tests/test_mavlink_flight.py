@@ -82,6 +82,7 @@ class StandIn:
         self.commands: list[tuple[float, int, tuple]] = []
         self.link = True
         self.session = 1
+        self.position_age = 0.0
 
     def airborne(self) -> bool:
         return self.position[2] > 0.5
@@ -92,7 +93,8 @@ class StandIn:
         return VehicleView(
             autopilot=self.flavour.heartbeat_autopilot, custom_mode=self.custom_mode,
             armed=self.armed, landed_state=2 if self.airborne() else 1,
-            position=self.position.copy(), velocity=self.velocity.copy(), position_age=0.0,
+            position=self.position.copy(), velocity=self.velocity.copy(),
+            position_age=self.position_age,
             fresh=fresh, yaw=0.0, session=self.session,
         )
 
@@ -478,3 +480,23 @@ def test_heading_follows_the_velocity():
     for yaw, velocity in zip(yaws, velocities, strict=True):
         if math.hypot(*velocity[:2]) > 0.5:
             assert yaw == pytest.approx(math.atan2(velocity[1], velocity[0]))
+
+
+def test_a_reconnection_between_two_steps_rejoins_from_the_fresh_state():
+    run = tracking_run()
+    run.vehicle.session = 2  # the link went down and up between two ticks
+    run.vehicle.position = run.vehicle.position + np.array([1.5, 0.0, 0.0])
+    step = run.step()
+    assert step.status.phase == "joining" and step.setpoint is not None
+    assert np.linalg.norm(step.setpoint.position - run.vehicle_position_at(run.now - DT)) < 1e-6
+
+
+def test_a_short_gap_in_positions_is_ridden_out_a_long_one_stops_the_setpoints():
+    run = tracking_run()
+    run.vehicle.position_age = 1.0
+    run.for_seconds(1.0, fresh=False)
+    assert run.steps[-1][1].status.phase == "tracking"
+    assert all(s.setpoint is not None for _, s in run.steps[-20:])
+    run.vehicle.position_age = 3.0
+    step = run.step(fresh=False)
+    assert step.setpoint is None and step.status.phase == "waiting"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -67,3 +68,40 @@ def test_heading_follows_the_velocity_in_both_frames():
     yaw_enu = math.atan2(velocity_enu[1], velocity_enu[0])
     velocity_ned = enu_to_ned(velocity_enu)
     assert math.isclose(yaw_enu_to_ned(yaw_enu), math.atan2(velocity_ned[1], velocity_ned[0]))
+
+
+def _axes(quaternion):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat(quaternion).as_matrix()  # columns: body x, y, z in the world
+
+
+def test_attitude_quaternion_points_the_body_axes_where_the_angles_say():
+    from ftop_core.mavlink.frames import attitude_ned_to_enu_quaternion
+
+    level_north = _axes(attitude_ned_to_enu_quaternion(0.0, 0.0, 0.0))
+    assert np.allclose(level_north[:, 0], [0, 1, 0])  # nose north
+    assert np.allclose(level_north[:, 1], [-1, 0, 0])  # left wing west
+    assert np.allclose(level_north[:, 2], [0, 0, 1])  # up
+    nose_up = _axes(attitude_ned_to_enu_quaternion(0.0, 0.2, math.pi / 2))  # facing east
+    assert np.allclose(nose_up[:, 0], [math.cos(0.2), 0, math.sin(0.2)])
+    right_wing_down = _axes(attitude_ned_to_enu_quaternion(0.3, 0.0, 0.0))
+    assert right_wing_down[2, 1] == pytest.approx(math.sin(0.3))  # the left wing rises
+
+
+@given(st.floats(-1.5, 1.5), st.floats(-1.4, 1.4), st.floats(-3.1, 3.1))
+def test_attitude_quaternion_is_the_rotation_it_was_built_from(roll, pitch, yaw):
+    from ftop_core.mavlink.frames import attitude_ned_to_enu_quaternion, rotation_ned_frd
+
+    swap = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
+    expected = swap @ rotation_ned_frd(roll, pitch, yaw) @ np.diag([1, -1, -1])
+    assert np.allclose(_axes(attitude_ned_to_enu_quaternion(roll, pitch, yaw)), expected,
+                       atol=1e-9)
+    assert np.allclose(expected @ expected.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(expected) == pytest.approx(1.0)
+
+
+def test_body_rates_flip_pitch_and_yaw():
+    from ftop_core.mavlink.frames import body_rates_frd_to_flu
+
+    assert body_rates_frd_to_flu((0.1, 0.2, 0.3)).tolist() == [0.1, -0.2, -0.3]

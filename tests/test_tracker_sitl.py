@@ -350,21 +350,23 @@ def test_one_loop_is_tracked_within_one_metre(flight):
         distance = np.hypot(positions[:, 0] - x, positions[:, 1] - y).min()
         assert distance <= RADIUS, f"POI at ({x}, {y}) not entered: closest {distance:.2f} m"
     if flight.vehicle.autopilot == "ardupilot":
-        # the echo repeats what the tracker sent: position + velocity + acceleration, and the
-        # position of one of the setpoints published just before it
+        # the echo is ArduCopter's target after its input shaping: the kind the tracker sent
+        # (position + velocity + acceleration) and close to the setpoints just sent
         echoes = observer.of("target", start, end)
         assert len(echoes) > 5 * trajectory.period
         assert {e.values[0] for e in echoes} <= {3072, 2048}
         sent = [(stamp(m), np.array([m.pose.position.x, m.pose.position.y,
                                      m.pose.position.z])) for m in list(ros.setpoints)]
         times = np.array([t for t, _ in sent])
-        matched = 0
+        distances = []
         for echo in echoes:
             position = enu(echo.values[1:])
             window = np.flatnonzero((times > echo.time - 0.5) & (times <= echo.time + 0.01))
-            if any(np.linalg.norm(sent[k][1] - position) < 0.01 for k in window):
-                matched += 1
-        assert matched >= 0.9 * len(echoes), f"{matched} of {len(echoes)} echoes matched"
+            distances.append(min((np.linalg.norm(sent[k][1] - position) for k in window),
+                                 default=math.inf))
+        distances = np.array(distances)
+        flight.metrics["echo_distance_median_m"] = round(float(np.median(distances)), 3)
+        assert np.mean(distances < 0.5) >= 0.9, np.percentile(distances, [50, 90, 99])
     else:
         modes = flight.modes(start, end)
         assert modes and all((m >> 16) & 0xFF == 6 for m in modes), "OFFBOARD not held"

@@ -167,6 +167,8 @@ class Tracker:
         #: Seconds from the start of a tick (trajectory evaluation) to the setpoint's bytes
         #: written to the socket, last 2000 ticks (for benchmarks).
         self.latencies: collections.deque[float] = collections.deque(maxlen=2000)
+        #: (tick start, bytes written) of the last 2000 setpoints, link clock (benchmarks).
+        self.sent_times: collections.deque[tuple[float, float]] = collections.deque(maxlen=2000)
         self._worker = _ApproachWorker()
         self.link = MavlinkLink(
             url,
@@ -271,4 +273,5 @@ class Tracker:
     def _sent(self, setpoint: object, sent_at: float) -> None:
         del setpoint
         self.latencies.append(sent_at - self._evaluated_at)
+        self.sent_times.append((self._evaluated_at, sent_at))
 

@@ -1,0 +1,174 @@
+"""Setpoint stream of the tracker: interval p50/p99, CPU share, evaluation-to-wire latency.
+
+The tracker (ftop_core.mavlink.tracker.Tracker, no ROS) flies a 5-POI plan against a MAVLink
+peer in another process that claims to be a PX4 vehicle in OFFBOARD, armed and airborne
+(HEARTBEAT, LOCAL_POSITION_NED at 25 Hz) and timestamps every SET_POSITION_TARGET_LOCAL_NED it
+receives (CLOCK_MONOTONIC, shared by both processes). For each setpoint rate, with and without
+load (busy processes, one per core by default), it prints:
+
+- interval p50 / p99 / max between consecutive setpoints as the peer received them (goal: p99
+  within 2 ms of the period);
+- the tracker process's CPU share (CPU time / wall time);
+- latency from the start of a tick (trajectory evaluation) to the setpoint's bytes written to
+  the socket, p50 / p99, and to their arrival at the peer, p50 / p99.
+
+Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 20] [--rates 20,50]
+[--load 2]`` (inside ``tests/in_private_netns.sh`` to keep the UDP port private).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import socket
+import sys
+import time
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+
+
+def peer(port: int, seconds: float, queue) -> None:
+    """The vehicle: PX4 OFFBOARD, armed, in the air; records setpoint arrival times."""
+    from pymavlink import mavutil
+
+    connection = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                            source_component=1, dialect="ardupilotmega")
+    offboard = 6 << 16
+    arrivals = []
+    end = time.monotonic() + seconds
+    heartbeat = position = 0.0
+    while time.monotonic() < end:
+        now = time.monotonic()
+        if now - heartbeat >= 1.0:
+            heartbeat = now
+            connection.mav.heartbeat_send(2, 12, 1 | 128, offboard, 4)
+            connection.mav.extended_sys_state_send(0, 2)
+        if now - position >= 0.04:
+            position = now
+            connection.mav.local_position_ned_send(int(now * 1000) & 0xFFFFFFFF, 14.0, 2.0,
+                                                   -10.0, 0.0, 0.0, 0.0)
+        message = connection.recv_match(blocking=True, timeout=0.002)
+        if message is not None and message.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            arrivals.append(time.monotonic())
+        elif message is not None and message.get_type() == "PARAM_REQUEST_READ":
+            name = message.param_id
+            values = {"MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR_MAX": 5.0, "MPC_TILTMAX_AIR": 45.0,
+                      "MPC_JERK_MAX": 8.0}
+            if name in values:
+                connection.mav.param_value_send(name.encode(), values[name], 9, 4, 0)
+    queue.put(arrivals)
+
+
+def burn(stop) -> None:
+    while not stop.is_set():
+        sum(i * i for i in range(10000))
+
+
+def scenario():
+    from ftop_core.planning.plan import PlanOptions, plan
+    from ftop_core.planning.problem import problem_from_dict
+    from ftop_core.planning.transition import PrefixedTrajectory
+
+    points = [(2, 14, 0.5), (16, 16, 0.3), (22, 2, 0.8), (10, -9, 0.4), (-6, 0, 0.6)]
+    problem = problem_from_dict({
+        "sampling": {"rate_hz": 1.0},
+        "vehicle": {"v_max": 5.0, "a_max": 2.0, "j_max": 5.0, "altitude": 10.0},
+        "pois": [{"id": f"p{i}", "position": [x, y, 10.0], "radius": 4.0, "process_noise": w,
+                  "measurement_noise": 40.0} for i, (x, y, w) in enumerate(points)],
+    })
+    return PrefixedTrajectory(loop=plan(problem, PlanOptions()).trajectory)
+
+
+def measure(rate: float, seconds: float, load: int, trajectory) -> dict[str, float]:
+    from ftop_core.mavlink.flight import FlightConfig
+    from ftop_core.mavlink.schedule import ScheduledTrajectory
+    from ftop_core.mavlink.tracker import Tracker
+    from ftop_core.planning.region import Limits
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    context = multiprocessing.get_context("spawn")
+    stop = context.Event()
+    burners = [context.Process(target=burn, args=(stop,), daemon=True) for _ in range(load)]
+    for process in burners:
+        process.start()
+    queue = context.Queue()
+    warmup = 12.0  # link up, parameters, join
+    vehicle = context.Process(target=peer, args=(port, seconds + warmup + 2.0, queue))
+    tracker = Tracker(f"udpin:127.0.0.1:{port}", system_id=1, component_id=191,
+                      config=FlightConfig(setpoint_period=1.0 / rate), clock=time.time)
+    vehicle.start()
+    tracker.start()
+    tracker.submit_trajectory(ScheduledTrajectory.create(
+        1, time.time(), trajectory, declared=Limits(5.0, 2.0, 5.0), received_time=time.time()))
+    deadline = time.monotonic() + warmup
+    while time.monotonic() < deadline:
+        record = tracker.latest()
+        if record is not None and record.status.phase == "tracking":
+            break
+        time.sleep(0.05)
+    phase = tracker.latest().status.phase if tracker.latest() else "none"
+    tracker.latencies.clear()
+    tracker.sent_times.clear()
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    time.sleep(seconds)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+    window = (wall0, wall0 + wall)
+    latencies = np.array(tracker.latencies) * 1000.0
+    evaluated = np.array([e for e, _ in tracker.sent_times])
+    arrivals = np.array(queue.get(timeout=seconds + warmup + 30.0))
+    vehicle.join(timeout=10)
+    tracker.stop()
+    stop.set()
+    for process in burners:
+        process.join(timeout=5)
+    arrivals = arrivals[(arrivals >= window[0]) & (arrivals <= window[1])]
+    intervals = np.diff(arrivals) * 1000.0
+    inside = arrivals[arrivals >= evaluated[0]]
+    before = evaluated[np.searchsorted(evaluated, inside, side="right") - 1]
+    wire = (inside - before) * 1000.0
+    return {
+        "phase": phase,
+        "count": int(arrivals.size),
+        "p50": float(np.percentile(intervals, 50)),
+        "p99": float(np.percentile(intervals, 99)),
+        "max": float(intervals.max()),
+        "cpu": 100.0 * cpu / wall,
+        "eval_to_write_p50": float(np.percentile(latencies, 50)),
+        "eval_to_write_p99": float(np.percentile(latencies, 99)),
+        "eval_to_arrival_p50": float(np.percentile(wire, 50)),
+        "eval_to_arrival_p99": float(np.percentile(wire, 99)),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--rates", default="20,50")
+    parser.add_argument("--load", type=int, default=os.cpu_count() or 2,
+                        help="busy processes for the loaded runs (default: one per core)")
+    args = parser.parse_args()
+    trajectory = scenario()
+    print(f"{'rate':>5} {'load':>4} {'phase':>9} {'n':>5} {'p50 ms':>7} {'p99 ms':>7} "
+          f"{'max ms':>7} {'cpu %':>6} {'eval->write p50/p99 ms':>23} "
+          f"{'eval->arrival p50/p99 ms':>25}")
+    for rate in (float(r) for r in args.rates.split(",")):
+        for load in (0, args.load):
+            r = measure(rate, args.seconds, load, trajectory)
+            print(f"{rate:5.0f} {load:4d} {r['phase']:>9} {r['count']:5d} {r['p50']:7.2f} "
+                  f"{r['p99']:7.2f} {r['max']:7.2f} {r['cpu']:6.1f} "
+                  f"{r['eval_to_write_p50']:11.3f} / {r['eval_to_write_p99']:.3f} "
+                  f"{r['eval_to_arrival_p50']:13.3f} / {r['eval_to_arrival_p99']:.3f}",
+                  flush=True)
+    periods = ", ".join(f"{1000 / float(r):g}" for r in args.rates.split(","))
+    print(f"goal: p99 within 2 ms of the period ({periods} ms); {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.2f} at the end")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
