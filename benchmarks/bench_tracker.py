@@ -9,6 +9,8 @@ load (busy processes, one per core by default), it prints:
 - interval p50 / p99 / max between consecutive setpoints as the peer received them (goal: p99
   within 2 ms of the period);
 - the tracker process's CPU share (CPU time / wall time);
+- the same intervals for a bare process that only sends a datagram on the same deadlines
+  (``baseline``): what the machine's scheduler allows at that moment;
 - latency from the start of a tick (trajectory evaluation) to the setpoint's bytes written to
   the socket, p50 / p99, and to their arrival at the peer, p50 / p99.
 
@@ -60,6 +62,54 @@ def peer(port: int, seconds: float, queue) -> None:
             if name in values:
                 connection.mav.param_value_send(name.encode(), values[name], 9, 4, 0)
     queue.put(arrivals)
+
+
+def bare_sender(port: int, rate: float, seconds: float) -> None:
+    """Baseline: a thread-free loop that only sends a datagram on the same deadlines."""
+    import select
+
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    period = 1.0 / rate
+    deadline = time.monotonic()
+    end = deadline + seconds
+    while deadline < end:
+        wait = deadline - time.monotonic()
+        if wait > 0:
+            select.select([], [], [], wait)
+        sender.sendto(b"x" * 53, ("127.0.0.1", port))
+        deadline += period
+    sender.close()
+
+
+def baseline(rate: float, seconds: float, load: int) -> dict[str, float]:
+    """Arrival intervals of :func:`bare_sender` (what the machine allows without ftop)."""
+    context = multiprocessing.get_context("spawn")
+    stop = context.Event()
+    burners = [context.Process(target=burn, args=(stop,), daemon=True) for _ in range(load)]
+    for process in burners:
+        process.start()
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.bind(("127.0.0.1", 0))
+    receiver.settimeout(1.0)
+    sender = context.Process(target=bare_sender,
+                             args=(receiver.getsockname()[1], rate, seconds))
+    sender.start()
+    arrivals = []
+    try:
+        while True:
+            receiver.recv(100)
+            arrivals.append(time.monotonic())
+    except TimeoutError:
+        pass
+    sender.join(timeout=5)
+    stop.set()
+    for process in burners:
+        process.join(timeout=5)
+    receiver.close()
+    intervals = np.diff(arrivals) * 1000.0
+    return {"p50": float(np.percentile(intervals, 50)),
+            "p99": float(np.percentile(intervals, 99)), "max": float(intervals.max()),
+            "count": len(arrivals)}
 
 
 def burn(stop) -> None:
@@ -159,6 +209,9 @@ def main() -> int:
     for rate in (float(r) for r in args.rates.split(",")):
         for load in (0, args.load):
             r = measure(rate, args.seconds, load, trajectory)
+            b = baseline(rate, args.seconds, load)
+            print(f"{rate:5.0f} {load:4d} {'baseline':>9} {b['count']:5d} {b['p50']:7.2f} "
+                  f"{b['p99']:7.2f} {b['max']:7.2f}   (a bare sender on the same deadlines)")
             print(f"{rate:5.0f} {load:4d} {r['phase']:>9} {r['count']:5d} {r['p50']:7.2f} "
                   f"{r['p99']:7.2f} {r['max']:7.2f} {r['cpu']:6.1f} "
                   f"{r['eval_to_write_p50']:11.3f} / {r['eval_to_write_p99']:.3f} "
