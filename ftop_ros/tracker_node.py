@@ -366,8 +366,10 @@ class TrackerNode(Node):
                 setpoint.pose.orientation.w = math.cos(yaw / 2.0)
             self._setpoint_pub.publish(setpoint)
         if not math.isnan(status.horizontal_error) and vehicle is not None:
-            error = TrackingError(header=header, horizontal=status.horizontal_error,
-                                  vertical=status.vertical_error)
+            measured = self._header(record.time - min(vehicle.position_age, 1.0))
+            x, y, z = status.error_vector
+            error = TrackingError(header=measured, horizontal=status.horizontal_error,
+                                  vertical=status.vertical_error, error=Vector3(x=x, y=y, z=z))
             self._error_pub.publish(error)
         if vehicle is not None and vehicle.position is not None and (
             telemetry.position_time != self._last_position_time

@@ -345,6 +345,12 @@ def test_one_loop_is_tracked_within_one_metre(flight):
     flight.metrics.update(loop_rms_m=round(rms, 3), loop_max_m=round(float(errors.max()), 3),
                           loop_max_at_s=round(worst, 2), loop_period_s=trajectory.period)
     assert rms <= 1.0, f"horizontal RMS {rms:.3f} m over one loop"
+    # the tracker's own tracking_error says the same (it measures against the same reference)
+    reported = np.array([m.horizontal for m in list(ros.errors) if start <= stamp(m) <= end])
+    assert reported.size > 10 * trajectory.period
+    reported_rms = float(np.sqrt(np.mean(reported**2)))
+    flight.metrics["reported_rms_m"] = round(reported_rms, 3)
+    assert reported_rms == pytest.approx(rms, abs=0.2)
     positions = np.array([p for _, p, _ in flight.positions(start, end)])
     for x, y, _ in POIS:
         distance = np.hypot(positions[:, 0] - x, positions[:, 1] - y).min()

@@ -271,6 +271,7 @@ class TrackerStatus:
     last_command_result: int = 255  # 255: none yet, or no ACK
     horizontal_error: float = math.nan
     vertical_error: float = math.nan
+    error_vector: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # ENU, m
     refused: tuple[LimitViolation, ...] = ()
     warnings: tuple[LimitViolation, ...] = ()
     vehicle_limits: VehicleLimitValues | None = None
@@ -995,6 +996,7 @@ class FlightController:
     def _status(self, obs: Observation, vehicle: VehicleView | None) -> TrackerStatus:
         autopilot = self._autopilot
         horizontal = vertical = math.nan
+        vector = (math.nan, math.nan, math.nan)
         reference = self._reference_at_measurement
         if vehicle is not None and vehicle.position is not None and reference is not None and (
             self.phase in (*_FLYING, "exiting", "taking_off")
@@ -1002,6 +1004,7 @@ class FlightController:
             error = vehicle.position - reference.position
             horizontal = float(math.hypot(error[0], error[1]))
             vertical = float(error[2])
+            vector = (float(error[0]), float(error[1]), float(error[2]))
         self._reference_at_measurement = None
         flown = self._flown if self.phase == "tracking" else None
         return TrackerStatus(
@@ -1019,6 +1022,7 @@ class FlightController:
             last_command_result=self._last_command_result,
             horizontal_error=horizontal,
             vertical_error=vertical,
+            error_vector=vector,
             refused=self._refused,
             warnings=self._warnings,
             vehicle_limits=self._limits,
