@@ -27,6 +27,8 @@ set(ftop_msgs_interfaces
   "msg/PoiEstimate.msg"
   "msg/PoiEstimateArray.msg"
   "msg/PoiValues.msg"
+  "msg/TrackerState.msg"
+  "msg/TrackingError.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}
