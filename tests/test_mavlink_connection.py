@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 import pytest
-from scripted_vehicle_peer import Peer
 from ros_helpers import wait_for
+from scripted_vehicle_peer import Peer
 
 from ftop_core.mavlink.connection import MavlinkLink, validate_url
 from ftop_core.mavlink.protocol import (

@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from scripted_vehicle_peer import Peer
 from ros_helpers import PythonChild, child_env, wait_for
+from scripted_vehicle_peer import Peer
 
 ARDUCOPTER = {"WP_SPD": 10.0, "WP_ACC": 2.5, "ATC_ANGLE_MAX": 30.0, "PSC_JERK_NE": 5.0}
 
