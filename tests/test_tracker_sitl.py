@@ -47,7 +47,7 @@ REPLANNED = [(2, 14, 0.5), (18, 20, 0.3), (24, 4, 0.8), (10, -9, 0.4), (-8, 2, 0
 # Far apart, large regions: a plan at 12-14 m/s really flies that fast between them.
 WIDE = [(0, 0, 0.5), (90, 0, 0.3), (90, 80, 0.8), (0, 80, 0.4), (45, 130, 0.6)]
 RADIUS = 4.0
-START_TIMEOUT = {"arducopter": 150.0, "px4": 90.0}  # ArduCopter's EKF needs ~42 s for GPS
+START_TIMEOUT = {"arducopter": 150.0, "px4": 90.0, "sitl_vehicle": 60.0}  # EKF: ~42 s
 
 
 def problem(points, radius=RADIUS, **vehicle):
@@ -70,7 +70,7 @@ def executable(name: str) -> str:
 
 def backend_params():
     params = []
-    for name in ("px4", "arducopter"):
+    for name in ("px4", "arducopter", "sitl_vehicle"):
         _, finder, howto = BACKENDS[name]
         params.append(pytest.param(name, id=name, marks=pytest.mark.skipif(
             finder() is None, reason=howto)))
@@ -227,7 +227,7 @@ class Flight:
     def start_tracker(self, *, auto_start: bool, url: str | None = None, **extra):
         parameters = {"mavlink_url": url or self.vehicle.mavlink_url, "auto_start": auto_start,
                       "takeoff_altitude": ALTITUDE, "autopilot": self.vehicle.autopilot,
-                      "on_exit": "hold" if self.vehicle.name == "arducopter" else "land",
+                      "on_exit": "hold" if self.vehicle.autopilot == "ardupilot" else "land",
                       **self.vehicle.tracker_parameters, **extra}
         command = [executable("tracker_node"), "--ros-args"]
         for key, value in parameters.items():
