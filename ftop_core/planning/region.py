@@ -47,8 +47,8 @@ with a reusable solver, and only numbers change between solves.  Rules:
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -296,8 +296,30 @@ class _Builder:
         self.n_rows += 1
 
 
-@lru_cache(maxsize=256)
+#: Templates kept, counted in knot intervals M: a template's memory, mostly the native workspace
+#: of its clarabel solver after a solve, is about 19 KB per interval, so this bound holds ~40 MB
+#: at most. (A count bound, lru_cache(256), let a long-running process such as planner_node grow
+#: by hundreds of MB as new problems brought new M; one paper-scenario plan of 80 or 320 POIs
+#: uses templates of 200-300 intervals in all.)
+TEMPLATE_CACHE_INTERVALS = 2_000
+_TEMPLATES: OrderedDict[tuple[int, bool], _Template] = OrderedDict()
+
+
 def _template(m: int, has_jerk: bool) -> _Template:
+    """The template of ``(m, has_jerk)``, from a least-recently-used cache bounded in size."""
+    key = (int(m), bool(has_jerk))
+    template = _TEMPLATES.get(key)
+    if template is None:
+        template = _build_template(*key)
+        _TEMPLATES[key] = template
+        while sum(k[0] for k in _TEMPLATES) > TEMPLATE_CACHE_INTERVALS and len(_TEMPLATES) > 1:
+            _TEMPLATES.popitem(last=False)
+    else:
+        _TEMPLATES.move_to_end(key)
+    return template
+
+
+def _build_template(m: int, has_jerk: bool) -> _Template:
     if m < 4:
         raise ValueError(f"need at least 4 knot intervals, got {m}")
     fixed_index = {0: 0, 1: 1, 2: 2, m: 3, m + 1: 4, m + 2: 5}
