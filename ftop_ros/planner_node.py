@@ -1,63 +1,70 @@
-"""planner_node: plans f-TOP monitoring trajectories and replans on new POIs or parameters.
+"""planner_node: plans f-TOP monitoring trajectories, replans on new inputs and limits.
 
 Interfaces (relative names, so a namespace per vehicle works; QoS written per topic):
 
 - subscribes ``pois`` (ftop_msgs/PoiArray; RELIABLE, VOLATILE, depth 10, so that both volatile
-  and latched publishers match): a new POI set, or new noise values, replaces the current one
-  and triggers a replan. Arrays are validated on arrival (ftop_core's problem validation plus
-  the ``area_half_size_m`` bound); an invalid one is reported on ``status`` and ignored.
-- publishes ``trajectory`` (ftop_msgs/Trajectory), ``path`` (nav_msgs/Path, sampled),
-  ``markers`` (visualization_msgs/MarkerArray: POI discs coloured by their bound) and
-  ``status`` (ftop_msgs/PlannerStatus), all RELIABLE + TRANSIENT_LOCAL, depth 1: a late
-  tracker, RViz or recorder gets the current one.
-- service ``replan`` (std_srvs/Trigger): plan again with the current POIs and parameters.
+  and latched publishers match): a new POI set (or new noise values) replaces the current one.
+  An empty ``header.frame_id`` is taken to mean ``frame_id`` (logged as a warning); any other
+  frame is rejected. ``vehicle_limits`` (ftop_msgs/VehicleLimits; RELIABLE, TRANSIENT_LOCAL,
+  depth 1: the tracker latches it): the autopilot's limits.
+- publishes ``trajectory`` (ftop_msgs/Trajectory), ``path`` (nav_msgs/Path), ``markers``
+  (visualization_msgs/MarkerArray: POI discs coloured by their bound) and ``status``
+  (ftop_msgs/PlannerStatus), all RELIABLE + TRANSIENT_LOCAL, depth 1.
+- service ``replan`` (std_srvs/Trigger): plan again; answers with the request number.
 
-Parameters and the problem file: ``problem_file`` supplies the POIs; the node's own parameters
-(v_max, a_max, j_max, sampling_rate_hz, altitude) always win over the file's ``vehicle`` and
-``sampling`` sections (a difference is logged). The POI set is the latest of the problem file
-(when ``problem_file`` is set) and a ``pois`` message.
+Parameters: :data:`ftop_ros.planner_settings.PARAMETERS` (``planner_node --help`` lists them).
+A limit (v_max, a_max, j_max, altitude, sampling_rate_hz) comes from the problem file unless
+its parameter was set; with ``use_vehicle_limits`` the vehicle's smaller limits win; ``status``
+says where each came from. Integers are accepted for doubles. An invalid parameter or
+problem_file at start-up is a configuration error (exit status 2); at run time an invalid value
+is rejected with the reason and changes nothing.
 
-Planning runs in one worker thread, never on the executor, so parameter and service calls are
-answered while planning. A newer request supersedes an older one: the optimiser cannot be
-interrupted, so a plan that finishes after a newer request arrived is discarded unpublished.
+Requests (see ftop_msgs/PlannerStatus): every input gets a request number; a rejected one gets
+a failed status with it. Inputs are validated, and files loaded (in a child process bounded in
+size, time and memory: :mod:`ftop_ros.problem_loading`), in the planner thread, never on the
+executor, so services and parameters answer at all times. The planner thread takes every queued
+request at once and plans the newest input; a newer request cancels the running plan unless
+that plan replaced a cancelled one (:mod:`ftop_ros.plan_queue`), so under a stream of inputs
+trajectories keep coming. Progress (stage, fraction) is published on ``status``.
 
-Replanning while flying (timing contract, see ftop_msgs/Trajectory): after the optimiser
-returns, the earliest switch time is ``now + planning_budget_s`` (never before the active
-trajectory's start); the switch time ``t_s`` is that instant or, if no feasible transition
-leaves from there, one of the next segment boundaries of the active trajectory
-(:func:`ftop_core.planning.transition.replan_transition`). The new trajectory has
-``start_stamp = t_s`` and begins with a transition (:mod:`ftop_core.planning.transition`)
-from the active trajectory's position, velocity and acceleration at ``t_s`` onto the new
-loop; the tracker keeps flying the active trajectory until ``t_s`` and switches exactly then.
-If the transition is not ready a quarter of the budget before the earliest switch time, it is
-recomputed for a later one. The transition respects the new limits or, when no transition
-within them leaves the active state (limits were lowered), the larger of the old and new
-limits. The first trajectory has no transition and starts when it is published.
+Timing contract (ftop_msgs/Trajectory): a replanned trajectory has
+``start_stamp >= header.stamp + planning_budget_s``: the switch time is chosen at least the
+budget (plus a margin) after the transition computation starts, and checked again against the
+stamp taken just before publication (recomputed for a later switch if it no longer holds). The
+switch time ``t_s`` is that instant or one of the next segment boundaries of the active
+trajectory (:func:`ftop_core.planning.transition.replan_transition`); the new trajectory starts
+with a transition from the active one's position, velocity and acceleration at ``t_s``. The
+transition respects the new limits or, when no transition within them leaves the active state
+(limits were lowered), the larger of the old and new limits. The first trajectory has no
+transition and starts when it is published. All stamps come from the node's clock.
 
-A failed plan (bad POIs, infeasible limits, any error) publishes a ``failed`` status with the
-reason and keeps the previous trajectory published; the node stays up.
+A failed plan (infeasible limits, any error) publishes a ``failed`` status with the reason and
+keeps the previous trajectory published; the node stays up. SIGINT or SIGTERM, in any state,
+cancels the running plan and exits with status 0.
 """
 
 from __future__ import annotations
 
-import math
 import signal
+import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import rclpy
 
 try:
-    from ftop_msgs.msg import PlannerStatus, PoiArray
+    from ftop_msgs.msg import PlannerStatus, PoiArray, VehicleLimits
     from ftop_msgs.msg import Trajectory as TrajectoryMsg
 except ModuleNotFoundError as missing:  # pragma: no cover - a half-built colcon workspace
     raise ModuleNotFoundError(
         f"{missing}: the interface package ftop_msgs (msg_defs/) is not built; in a colcon "
         "workspace build both packages: colcon build --base-paths src/ftop src/ftop/msg_defs"
     ) from missing
+from builtin_interfaces.msg import Time
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -66,6 +73,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -79,10 +87,10 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ftop_core.errors import PlanningError
-from ftop_core.planning.plan import PlanOptions, plan
+from ftop_core.errors import PlanCancelled, PlanningError
+from ftop_core.planning.plan import plan
 from ftop_core.planning.planfile import Plan
-from ftop_core.planning.problem import Poi, Problem, ProblemError, Vehicle, load_problem
+from ftop_core.planning.problem import Poi, Problem, ProblemError
 from ftop_core.planning.region import Limits
 from ftop_core.planning.transition import (
     PrefixedTrajectory,
@@ -97,10 +105,34 @@ from ftop_ros.conversions import (
     problem_from_poi_array,
     trajectory_to_msg,
 )
+from ftop_ros.parameter_service import GuardedParameterService
+from ftop_ros.plan_queue import CancelToken, PlanQueue
+from ftop_ros.planner_settings import (
+    LIMIT_NAMES,
+    PARAMETERS,
+    REPLAN_PARAMETERS,
+    PlannerSettings,
+    ResolvedLimits,
+    VehicleLimitValues,
+    resolve_limits,
+    settings_from_parameters,
+    usage,
+    vehicle_limit_values,
+)
+from ftop_ros.problem_loading import check_problem_path, load_problem_file
 
-__all__ = ["PlannerNode", "PlannerSettings", "check_area", "main", "settings_from_parameters"]
+__all__ = [
+    "EXIT_CONFIGURATION_ERROR",
+    "ConfigurationError",
+    "PlannerNode",
+    "check_area",
+    "main",
+    "slower_cruise",
+]
 
 NODE_NAME = "planner_node"
+#: Exit status of a configuration error at start-up (invalid parameter or problem_file).
+EXIT_CONFIGURATION_ERROR = 2
 
 #: Latched state: a late subscriber gets the last message (trajectory, path, markers, status).
 LATCHED_QOS = QoSProfile(
@@ -117,92 +149,15 @@ POI_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+PROGRESS_INTERVAL_S = 0.2  # at most 5 progress statuses a second
+MESSAGE_LIMIT = 1000  # characters of a status message or log line quoting an input
+SWITCH_ATTEMPTS = 4  # transition computations before giving up on the timing contract
+
 _NS = 1_000_000_000
 
 
-def _float_range(low: float, high: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-
-
-# name -> (default, description, range or None, read_only)
-PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
-    "v_max": (16.0, "Speed limit v_max, m/s (wins over the problem file).",
-              _float_range(0.01, 200.0), False),
-    "a_max": (17.3, "Acceleration limit a_max, m/s^2 (wins over the problem file).",
-              _float_range(0.01, 500.0), False),
-    "j_max": (0.0, "Jerk limit j_max, m/s^3; 0 = no jerk limit (wins over the problem file).",
-              _float_range(0.0, 1.0e5), False),
-    "sampling_rate_hz": (1.0, "Sampling rate f_s of the POI observations, Hz (wins over the "
-                         "problem file).", _float_range(0.001, 1000.0), False),
-    "altitude": (20.0, "Flight altitude, metres (z in frame_id; wins over the problem file).",
-                 _float_range(-1000.0, 10000.0), False),
-    "frame_id": ("map", "Frame of the POIs and of every published position (ENU).", None, True),
-    "problem_file": ("", "Problem YAML (ftop format); its POIs are planned at start-up and "
-                     "whenever this parameter is set. Empty: wait for `pois`.", None, False),
-    "planning_budget_s": (2.0, "Switch time of a replanned trajectory after the optimiser "
-                          "finishes, s: covers the transition solve and delivery to the tracker.",
-                          _float_range(0.1, 60.0), False),
-    "area_half_size_m": (10000.0, "POIs with |x| or |y| above this, metres, are rejected.",
-                         _float_range(1.0, 1.0e6), False),
-    "path_spacing_s": (0.5, "Time between the poses of the published path, s.",
-                       _float_range(0.01, 10.0), False),
-    "observations_method": ("exact", "How observations per POI are chosen: 'exact' (minimiser "
-                            "of the bound) or 'gka' (greedy knockdown, Alg. 1).", None, False),
-    "tour_seed": (0, "Seed of the tour heuristic.", [IntegerRange(
-        from_value=0, to_value=2**31 - 1, step=1)], False),
-    "knot_spacing_s": (0.1, "Target knot spacing of the region B-splines, s.",
-                       _float_range(0.01, 1.0), False),
-}
-
-#: Parameters whose change triggers a replan (all but the path spacing and the frame).
-REPLAN_PARAMETERS = frozenset(PARAMETERS) - {"path_spacing_s", "frame_id", "problem_file"}
-
-
-@dataclass(frozen=True)
-class PlannerSettings:
-    """Validated planner parameters (SI units; j_max None = no jerk limit)."""
-
-    vehicle: Vehicle
-    sampling_rate: float
-    frame_id: str
-    problem_file: str
-    planning_budget: float
-    area_half_size: float
-    path_spacing: float
-    options: PlanOptions
-
-
-def settings_from_parameters(values: Mapping[str, Any]) -> PlannerSettings:
-    """Validate parameter values with the core's own types; ValueError says why not."""
-    for name, (default, _, _, _) in PARAMETERS.items():
-        value = values[name]
-        if isinstance(default, float):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{name}: expected a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{name}: must be finite, got {value!r}")
-    j_max = float(values["j_max"]) or None
-    limits = Limits(float(values["v_max"]), float(values["a_max"]), j_max)  # raises ValueError
-    options = PlanOptions(
-        observations=str(values["observations_method"]),
-        tour_seed=int(values["tour_seed"]),
-        knot_spacing=float(values["knot_spacing_s"]),
-    )
-    if not values["frame_id"]:
-        raise ValueError("frame_id: must not be empty")
-    rate = float(values["sampling_rate_hz"])
-    if not rate > 0:
-        raise ValueError(f"sampling_rate_hz: must be > 0, got {rate}")
-    return PlannerSettings(
-        vehicle=Vehicle(limits.v_max, limits.a_max, float(values["altitude"]), limits.j_max),
-        sampling_rate=rate,
-        frame_id=str(values["frame_id"]),
-        problem_file=str(values["problem_file"]),
-        planning_budget=float(values["planning_budget_s"]),
-        area_half_size=float(values["area_half_size_m"]),
-        path_spacing=float(values["path_spacing_s"]),
-        options=options,
-    )
+class ConfigurationError(Exception):
+    """An invalid parameter or problem_file at start-up: the node stops (exit status 2)."""
 
 
 def check_area(pois: Sequence[Poi], half_size: float) -> None:
@@ -210,17 +165,68 @@ def check_area(pois: Sequence[Poi], half_size: float) -> None:
     for poi in pois:
         if max(abs(poi.position[0]), abs(poi.position[1])) > half_size:
             raise ProblemError(
-                f"POI '{poi.id}' at ({poi.position[0]:g}, {poi.position[1]:g}) m is outside the "
-                f"planning area |x|, |y| <= {half_size:g} m (parameter area_half_size_m)"
+                f"POI '{_cut(poi.id, 80)}' at ({poi.position[0]:g}, {poi.position[1]:g}) m is "
+                f"outside the planning area |x|, |y| <= {half_size:g} m (parameter "
+                "area_half_size_m)"
             )
+
+
+def _check_count(count: int, settings: PlannerSettings, what: str) -> None:
+    if count > settings["max_pois"]:
+        raise ProblemError(
+            f"{what}: {count} POIs is more than max_pois = {settings['max_pois']}"
+        )
+
+
+def slower_cruise(result: Plan) -> tuple[float, bool, str]:
+    """(link speed m/s, slower-cruise fallback used, why) of a plan.
+
+    Read from ``Plan.stats`` ("cruise_speed", "cruise_candidates" of
+    :func:`ftop_core.planning.plan.plan`): the node plans with the default cruise fractions
+    (v_max only), so any candidate that failed means the fallback speeds were tried. This is
+    the one place to read a fallback field of Plan instead, once Plan carries one.
+    """
+    stats = result.stats
+    speed = float(stats.get("cruise_speed", result.v_max))
+    failed = [c for c in stats.get("cruise_candidates", ()) if "error" in c]
+    if not failed:
+        return speed, False, ""
+    return speed, True, _cut(
+        f"links flown at {speed:g} m/s instead of v_max {result.v_max:g} m/s: "
+        f"{failed[0]['error']}", 400
+    )
+
+
+def _cut(text: object, limit: int = MESSAGE_LIMIT) -> str:
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def _float_range(low: float, high: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
 
 
 @dataclass(frozen=True)
 class _Request:
+    """One input, with a snapshot of everything the node knew when it came."""
+
     request_id: int
+    source: str  # "pois", "problem_file", "parameters", "replan", "vehicle_limits", "start-up"
     reason: str
-    pois: tuple[Poi, ...]
     settings: PlannerSettings
+    explicit: frozenset[str]
+    vehicle_limits: VehicleLimitValues | None
+    message: PoiArray | None = None  # source "pois"
+    path: str | None = None  # source "problem_file" ("" = no file)
+    stamp: Time | None = None  # source "pois": the array's header stamp
+
+
+@dataclass(frozen=True)
+class _Input:
+    """The current POIs and where they came from."""
+
+    pois: tuple[Poi, ...]
+    origin: str
 
 
 @dataclass(frozen=True)
@@ -233,250 +239,467 @@ class _Active:
     plan: Plan
     problem: Problem
     limits: Limits  # the largest limits anywhere on it (loop and transition)
-
-
-@dataclass(frozen=True)
-class _Outcome:
-    request: _Request
-    planning_time: float
-    active: _Active | None = None  # set on success
-    error: str = ""
-    stamp_ns: int = 0
+    resolved: ResolvedLimits
 
 
 class PlannerNode(Node):
-    """ROS face of :func:`ftop_core.planning.plan.plan` (see the module docstring)."""
+    """ROS face of :func:`ftop_core.planning.plan.plan` (see the module docstring).
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        startup_errors = self._declare_parameters()
-        self._lock = threading.Condition()
-        self._pending: _Request | None = None
-        self._outcomes: list[_Outcome] = []
-        self._active: _Active | None = None  # worker's view: the newest accepted trajectory
-        self._published: _Active | None = None  # executor's view: the newest published one
-        self._pois: tuple[Poi, ...] | None = None
-        self._loaded_files: dict[str, Problem] = {}
+    Raises ConfigurationError (from the constructor) for invalid parameters or problem_file.
+    """
+
+    def __init__(self, *, stop: threading.Event | None = None, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
+        self._parameter_service = GuardedParameterService(self)
+        self._stop = stop if stop is not None else threading.Event()
+        self._explicit: set[str] = set()
+        self._declare_parameters()
+        try:
+            self._settings = settings_from_parameters(self._parameter_values())
+        except ValueError as error:
+            raise ConfigurationError(f"invalid parameter: {error}") from None
+
+        self._queue: PlanQueue[_Request] = PlanQueue()
+        self._request_lock = threading.Lock()
         self._request_count = 0
+        self._status_lock = threading.Lock()
+        self._state_lock = threading.Lock()
+        self._vehicle_limits: VehicleLimitValues | None = None
+        # Worker-owned state (read elsewhere under _state_lock or as one reference).
+        self._input: _Input | None = None
+        self._file_problem: Problem | None = None
+        self._active: _Active | None = None
         self._trajectory_count = 0
-        self._stopping = False
         self._last_planning_time = 0.0
 
         self._trajectory_pub = self.create_publisher(TrajectoryMsg, "trajectory", LATCHED_QOS)
         self._path_pub = self.create_publisher(Path, "path", LATCHED_QOS)
         self._markers_pub = self.create_publisher(MarkerArray, "markers", LATCHED_QOS)
         self._status_pub = self.create_publisher(PlannerStatus, "status", LATCHED_QOS)
-        self.create_subscription(PoiArray, "pois", self._on_pois, POI_QOS)
+        self._pois_sub = self.create_subscription(PoiArray, "pois", self._on_pois, POI_QOS)
+        self.create_subscription(VehicleLimits, "vehicle_limits", self._on_vehicle_limits,
+                                 LATCHED_QOS)
         self.create_service(Trigger, "replan", self._on_replan)
-        self._results_ready = self.create_guard_condition(self._publish_outcomes)
-        self._worker = threading.Thread(target=self._work, name="ftop-planner", daemon=True)
-        self._worker.start()
-
+        self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        try:
-            self._settings = settings_from_parameters(self._parameter_values())
-        except ValueError as error:
-            startup_errors.append(str(error))
-            self._settings = settings_from_parameters(
-                {name: spec[0] for name, spec in PARAMETERS.items()}
-            )
-        if startup_errors:
-            self._fail(0, "invalid parameters at start-up (defaults used): "
-                       + "; ".join(startup_errors))
-        if self._settings.problem_file:
+        path = self._settings["problem_file"]
+        if path:  # at start-up, before spinning: a bad file is a configuration error
             try:
-                problem = self._load(self._settings.problem_file, self._settings)
+                problem = self._load_file(path, self._settings)
             except ProblemError as error:
-                self._fail(0, f"problem_file: {error}")
-            else:
-                self._pois = problem.pois
-                self._request(f"start-up: {len(problem.pois)} POIs from problem_file")
-        elif not startup_errors:
-            self._publish_status(PlannerStatus.STATE_IDLE, 0,
-                                 "waiting for POIs (set problem_file or publish on `pois`)")
+                raise ConfigurationError(f"problem_file rejected: {error}") from None
+            self._file_problem = problem
+            self._input = _Input(problem.pois, f"problem_file {path}")
+        self._worker = threading.Thread(target=self._work, name="ftop-planner")
+        self._worker.start()
+        if path:
+            self._submit("start-up", f"start-up: {len(problem.pois)} POIs from {path}")
+        else:
+            text = (f"waiting for POIs: set problem_file or publish ftop_msgs/PoiArray on "
+                    f"{self._pois_sub.topic_name}")
+            self.get_logger().info(text)
+            self._publish_status(PlannerStatus.STATE_IDLE, None, text)
+        if self.get_parameter("use_sim_time").value:
+            self._clock_check = self.create_timer(
+                3.0, self._check_sim_clock, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     # ------------------------------------------------------------------------------ parameters
 
-    def _declare_parameters(self) -> list[str]:
-        """Declare every parameter; a bad override falls back to the default (never dies)."""
+    def _declare_parameters(self) -> None:
+        """Declare every parameter once; raise ConfigurationError listing every bad override."""
+        overrides: dict[str, Parameter] = self._parameter_overrides
         errors = []
-        for name, (default, description, value_range, read_only) in PARAMETERS.items():
+        for spec in PARAMETERS.values():
             descriptor = ParameterDescriptor(
-                name=name, description=description, read_only=read_only
+                name=spec.name, read_only=spec.read_only,
+                description=f"{spec.description} Accepted: {spec.range_text()}.",
             )
-            if isinstance(default, float):
+            if spec.kind == "double":
                 descriptor.type = ParameterType.PARAMETER_DOUBLE
-                descriptor.floating_point_range = value_range or []
-            elif isinstance(default, int):
+                if spec.low is not None and spec.high is not None:
+                    descriptor.floating_point_range = _float_range(spec.low, spec.high)
+            elif spec.kind == "integer":
                 descriptor.type = ParameterType.PARAMETER_INTEGER
-                descriptor.integer_range = value_range or []
+                if spec.low is not None and spec.high is not None:
+                    descriptor.integer_range = [IntegerRange(
+                        from_value=int(spec.low), to_value=int(spec.high), step=1)]
+            elif spec.kind == "bool":
+                descriptor.type = ParameterType.PARAMETER_BOOL
             else:
                 descriptor.type = ParameterType.PARAMETER_STRING
+            override = overrides.get(spec.name)
+            if override is not None:
+                self._explicit.add(spec.name)
+                if spec.kind == "double" and override.type_ == Parameter.Type.INTEGER:
+                    overrides[spec.name] = Parameter(
+                        spec.name, Parameter.Type.DOUBLE, float(override.value)
+                    )
             try:
-                self.declare_parameter(name, default, descriptor)
-            except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-                errors.append(f"{name}: {error}")
-                self.declare_parameter(name, default, descriptor, ignore_override=True)
-        return errors
+                self.declare_parameter(spec.name, spec.default, descriptor)
+            except InvalidParameterTypeException:
+                value = overrides[spec.name].value
+                errors.append(f"{spec.name}: expected a {spec.kind}, got {_cut(repr(value), 80)}")
+                self.declare_parameter(spec.name, spec.default, descriptor, ignore_override=True)
+            except InvalidParameterValueException:
+                value = overrides[spec.name].value
+                errors.append(f"{spec.name}: {_cut(repr(value), 80)} is out of range "
+                              f"{spec.range_text()}")
+                self.declare_parameter(spec.name, spec.default, descriptor, ignore_override=True)
+        unknown = sorted(name for name in overrides if not self.has_parameter(name))
+        if unknown:
+            self.get_logger().warning(
+                "ignoring parameters this node does not have: " + ", ".join(unknown)
+                + " (planner_node --help lists its parameters)"
+            )
+        if errors:
+            raise ConfigurationError("invalid parameters: " + "; ".join(errors))
 
     def _parameter_values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         values.update({p.name: p.value for p in changes if p.name in PARAMETERS})
         return values
 
-    def _load(self, path: str, settings: PlannerSettings) -> Problem:
-        """Load and check a problem file (raises ProblemError); logs parameter precedence."""
-        problem = load_problem(path)
-        check_area(problem.pois, settings.area_half_size)
-        file_values = {
-            "v_max": problem.vehicle.v_max, "a_max": problem.vehicle.a_max,
-            "j_max": problem.vehicle.j_max, "altitude": problem.vehicle.altitude,
-            "sampling_rate_hz": problem.sampling_rate,
-        }
-        node_values = {
-            "v_max": settings.vehicle.v_max, "a_max": settings.vehicle.a_max,
-            "j_max": settings.vehicle.j_max, "altitude": settings.vehicle.altitude,
-            "sampling_rate_hz": settings.sampling_rate,
-        }
-        differ = [f"{k}: file {file_values[k]} -> parameter {node_values[k]}"
-                  for k in file_values if file_values[k] != node_values[k]]
-        if differ:
-            self.get_logger().warning(
-                f"{path}: the node's parameters win over the file's: {', '.join(differ)}"
-            )
-        return problem
+    @staticmethod
+    def _coerce_parameters(parameters: list[Parameter]) -> list[Parameter]:
+        """Integers for doubles become doubles (``ros2 param set ... v_max 10``)."""
+        coerced = []
+        for parameter in parameters:
+            spec = PARAMETERS.get(parameter.name)
+            if spec is not None and spec.kind == "double" and \
+                    parameter.type_ == Parameter.Type.INTEGER:
+                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE,
+                                      float(parameter.value))
+            coerced.append(parameter)
+        return coerced
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         """Reject invalid values with a reason (types and ranges are checked by rclpy first)."""
         try:
             settings = settings_from_parameters(self._parameter_values(changes))
-            names = {p.name for p in changes}
-            if "problem_file" in names and settings.problem_file:
-                self._loaded_files[settings.problem_file] = self._load(
-                    settings.problem_file, settings
-                )
-            elif self._pois is not None and "area_half_size_m" in names:
-                check_area(self._pois, settings.area_half_size)
+            if any(p.name == "problem_file" for p in changes) and settings["problem_file"]:
+                check_problem_path(settings["problem_file"])  # cheap; loading comes later
         except (ValueError, ProblemError) as error:
-            return SetParametersResult(successful=False, reason=str(error))
+            return SetParametersResult(successful=False, reason=_cut(error, 500))
+        except Exception as error:  # noqa: BLE001 - answer, never end the spin loop
+            self.get_logger().error(f"parameter check failed: {type(error).__name__}: {error}")
+            return SetParametersResult(successful=False,
+                                       reason=_cut(f"{type(error).__name__}: {error}", 500))
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
+        names = {p.name for p in changes} & set(PARAMETERS)
+        if not names:
+            return
+        self._explicit |= names
         self._settings = settings_from_parameters(self._parameter_values())
-        names = {p.name for p in changes}
-        path = self._settings.problem_file
-        if "problem_file" in names and path:
-            problem = self._loaded_files.pop(path, None) or self._load(path, self._settings)
-            self._pois = problem.pois
-            self._request(f"problem_file set: {len(problem.pois)} POIs from {path}")
-        elif names & REPLAN_PARAMETERS and self._pois is not None:
-            self._request("parameters changed: " + ", ".join(sorted(names & REPLAN_PARAMETERS)))
+        if "problem_file" in names:
+            path = self._settings["problem_file"]
+            self._submit("problem_file", f"problem_file set: {path or '(none)'}", path=path)
+        elif names & REPLAN_PARAMETERS:
+            self._submit("parameters",
+                         "parameters changed: " + ", ".join(sorted(names & REPLAN_PARAMETERS)))
+
+    def _check_sim_clock(self) -> None:
+        self._clock_check.cancel()
+        if self.get_clock().now().nanoseconds == 0:
+            self.get_logger().warning(
+                "use_sim_time is true and no /clock has arrived: every stamp (trajectory, "
+                "status) is 0 until one does"
+            )
 
     # --------------------------------------------------------------------------------- inputs
 
     def _on_pois(self, message: PoiArray) -> None:
         settings = self._settings
+        frame = message.header.frame_id
         try:
-            problem = problem_from_poi_array(
-                message, settings.vehicle, settings.sampling_rate, frame_id=settings.frame_id
-            )
-            check_area(problem.pois, settings.area_half_size)
-        except (ProblemError, ValueError) as error:
-            self._fail(0, f"rejected PoiArray: {error}")
+            _check_count(len(message.pois), settings, "rejected PoiArray")
+            if frame not in ("", settings.frame_id):
+                raise ProblemError(f"rejected PoiArray: frame_id '{_cut(frame, 80)}' is not the "
+                                   f"planning frame '{settings.frame_id}'")
+        except ProblemError as error:
+            self._reject_new("pois", str(error), stamp=message.header.stamp)
             return
-        self._pois = problem.pois
-        self._request(f"pois: {len(problem.pois)} POIs received")
+        note = ""
+        if frame == "":
+            note = f" (empty frame_id taken as '{settings.frame_id}')"
+            self.get_logger().warning(
+                f"PoiArray with an empty header.frame_id: taken as '{settings.frame_id}'",
+                throttle_duration_sec=10.0,
+            )
+        self._submit("pois", f"pois: {len(message.pois)} POIs received{note}",
+                     message=message, stamp=message.header.stamp)
+
+    def _on_vehicle_limits(self, message: VehicleLimits) -> None:
+        try:
+            values = vehicle_limit_values(message.autopilot, message.v_max, message.a_max,
+                                          message.lean_angle_max, message.j_max)
+        except ValueError as error:
+            self._reject_new("vehicle_limits", f"rejected vehicle_limits: {error}")
+            return
+        if values == self._vehicle_limits:
+            return
+        self._vehicle_limits = values
+        known = ", ".join(
+            f"{name} {getattr(values, name):.4g}"
+            for name in ("v_max", "a_max", "lean_angle_max", "j_max")
+            if getattr(values, name) is not None
+        ) or "none known"
+        text = f"vehicle_limits from {values.autopilot or 'the vehicle'}: {known}"
+        if not self._settings["use_vehicle_limits"]:
+            self.get_logger().info(f"{text} (not used: use_vehicle_limits is false)")
+            return
+        self._submit("vehicle_limits", text)
 
     def _on_replan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         del request
-        if self._pois is None:
+        if self._input is None and not self._queue.busy():
             response.success = False
             response.message = "no POIs to plan: set problem_file or publish on `pois`"
             return response
-        request_id = self._request("replan service called")
+        request_id = self._submit("replan", "replan service called")
         response.success = True
         response.message = f"replanning (request {request_id})"
         return response
 
-    def _request(self, reason: str) -> int:
-        """Queue a replan of the current POIs with the current settings (newest wins)."""
-        assert self._pois is not None
-        with self._lock:
+    def _next_request_id(self) -> int:
+        with self._request_lock:
             self._request_count += 1
-            request = _Request(self._request_count, reason, self._pois, self._settings)
-            self._pending = request
-            self._lock.notify_all()
+            return self._request_count
+
+    def _submit(self, source: str, reason: str, *, message: PoiArray | None = None,
+                path: str | None = None, stamp: Time | None = None) -> int:
+        """Queue a request with a snapshot of the current settings (newest wins)."""
+        request = _Request(
+            self._next_request_id(), source, reason, self._settings, frozenset(self._explicit),
+            self._vehicle_limits, message=message, path=path, stamp=stamp,
+        )
         self.get_logger().info(f"request {request.request_id}: {reason}")
-        self._publish_status(PlannerStatus.STATE_PLANNING, request.request_id, reason)
+        self._publish_status(PlannerStatus.STATE_PLANNING, request, reason, stage="queued")
+        if self._queue.submit(request, f"superseded by request {request.request_id}"):
+            self.get_logger().info(f"the running plan is cancelled for request "
+                                   f"{request.request_id}")
         return request.request_id
+
+    def _reject_new(self, source: str, reason: str, stamp: Time | None = None) -> None:
+        """A rejected input that never reaches the planner thread: a failed status of its own."""
+        request = _Request(self._next_request_id(), source, reason, self._settings,
+                           frozenset(self._explicit), self._vehicle_limits, stamp=stamp)
+        self._fail(request, reason)
 
     # --------------------------------------------------------------------------------- worker
 
+    def _load_file(self, path: str, settings: PlannerSettings) -> Problem:
+        """Load and check a problem file off the executor (raises ProblemError)."""
+        problem = load_problem_file(path, timeout_s=settings["problem_file_timeout_s"],
+                                    stop=self._stop)
+        _check_count(len(problem.pois), settings, path)
+        check_area(problem.pois, settings["area_half_size_m"])
+        return problem
+
     def _work(self) -> None:
         while True:
-            with self._lock:
-                while self._pending is None and not self._stopping:
-                    self._lock.wait()
-                if self._stopping:
-                    return
-                request, self._pending = self._pending, None
-                active = self._active
-            started = time.perf_counter()
+            taken = self._queue.take()
+            if taken is None:
+                return
+            batch, token = taken
             try:
-                outcome = self._plan(request, active, started)
-            except Exception as error:  # noqa: BLE001 - the node must survive any input
-                kind = "" if isinstance(error, (PlanningError, ProblemError)) else (
-                    f"{type(error).__name__}: "
-                )
-                outcome = _Outcome(request, time.perf_counter() - started, error=f"{kind}{error}")
-            with self._lock:
-                if self._stopping:
-                    return
-                if self._pending is not None:
-                    continue  # superseded by a newer request: discard, unpublished
-                if outcome.active is not None:
-                    self._active = outcome.active
-                self._outcomes.append(outcome)
-            self._results_ready.trigger()
+                self._run(batch, token)
+            except PlanCancelled as cancelled:
+                if not self._stop.is_set():
+                    self.get_logger().info(
+                        f"request {batch[-1].request_id} cancelled: {cancelled}"
+                    )
+            except Exception as error:  # noqa: BLE001 - a defect must not end the planner
+                self.get_logger().error("planner thread: " + traceback.format_exc())
+                self._fail(batch[-1], f"internal error: {type(error).__name__}: {error}")
+            finally:
+                self._queue.done(token)
 
-    def _plan(self, request: _Request, active: _Active | None, started: float) -> _Outcome:
-        settings = request.settings
-        problem = Problem(request.pois, settings.vehicle, settings.sampling_rate)
-        result = plan(problem, settings.options)
+    def _inputs(
+        self, batch: Sequence[_Request]
+    ) -> tuple[bool, set[int], ResolvedLimits]:
+        """Validate the batch's newest valid file and PoiArray and commit them.
+
+        For each kind of input, the newest is tried first and older ones only if it is
+        rejected (as if each had been applied in turn); each rejected one gets its status.
+        Returns (anything to plan, ids of rejected requests, the limits to plan with).
+        """
+        newest = batch[-1]
+        settings = newest.settings
+        rejected: set[int] = set()
+        file_result: tuple[_Request, Problem | None] | None = None
+        for request in reversed([r for r in batch if r.source == "problem_file"]):
+            if not request.path:
+                file_result = (request, None)
+                break
+            self._publish_status(PlannerStatus.STATE_PLANNING, request, request.reason,
+                                 stage="loading")
+            try:
+                file_result = (request, self._load_file(request.path, settings))
+                break
+            except ProblemError as error:
+                rejected.add(request.request_id)
+                self._fail(request, f"problem_file rejected: {error}", stage="loading")
+        with self._state_lock:
+            file_id = -1
+            if file_result is not None:
+                request, problem = file_result
+                self._file_problem = problem
+                if problem is not None:
+                    file_id = request.request_id
+                    self._input = _Input(problem.pois, f"problem_file {request.path}")
+            file_problem = self._file_problem
+        resolved = resolve_limits(settings, newest.explicit, file_problem, newest.vehicle_limits)
+        pois_result: tuple[_Request, tuple[Poi, ...]] | None = None
+        for request in reversed([r for r in batch if r.source == "pois"]):
+            assert request.message is not None
+            try:
+                problem = problem_from_poi_array(
+                    request.message, resolved.vehicle, resolved.sampling_rate,
+                    frame_id=settings.frame_id,
+                )
+                check_area(problem.pois, settings["area_half_size_m"])
+            except Exception as error:  # noqa: BLE001 - any message is survived and answered
+                rejected.add(request.request_id)
+                kind = "" if isinstance(error, ProblemError) else f"{type(error).__name__}: "
+                self._fail(request, f"rejected PoiArray: {kind}{_cut(error)}",
+                           stage="validating")
+                continue
+            pois_result = (request, problem.pois)
+            break
+        if pois_result is not None and pois_result[0].request_id > file_id:
+            with self._state_lock:
+                request, pois = pois_result
+                self._input = _Input(pois, f"the PoiArray of request {request.request_id}")
+        changed = file_result is not None or pois_result is not None or any(
+            r.source not in ("pois", "problem_file") for r in batch
+        )
+        return changed, rejected, resolved
+
+    def _run(self, batch: Sequence[_Request], token: CancelToken) -> None:
+        changed, rejected, resolved = self._inputs(batch)
+        token.check()
+        if not changed:
+            return  # only rejected inputs: nothing new to plan
+        report = [r for r in batch if r.request_id not in rejected][-1]
+        with self._state_lock:
+            current = self._input
+        if current is None:
+            text = "waiting for POIs: set problem_file or publish on `pois`"
+            self.get_logger().info(f"request {report.request_id}: {text}")
+            self._publish_status(PlannerStatus.STATE_IDLE, report, text)
+            return
+        settings = batch[-1].settings
+        problem = Problem(current.pois, resolved.vehicle, resolved.sampling_rate)
+        what = f"{len(problem.pois)} POIs from {current.origin}"
+        notes = f"; {', '.join(resolved.notes)}" if resolved.notes else ""
+        self.get_logger().info(
+            f"request {report.request_id}: planning {what} with {resolved.summary()}{notes}"
+        )
+        started = time.perf_counter()
+        last = [0.0]
+
+        def progress(stage: str, fraction: float) -> None:
+            token.check()
+            now = time.monotonic()
+            if now - last[0] >= PROGRESS_INTERVAL_S:
+                last[0] = now
+                self._publish_status(PlannerStatus.STATE_PLANNING, report, f"planning {what}",
+                                     stage=stage, fraction=fraction, limits=resolved)
+
+        progress("tour", 0.0)
+        try:
+            result = plan(problem, settings.options, progress=progress)
+            published = self._publish_plan(result, problem, resolved, settings, report,
+                                           progress, token, started)
+        except PlanCancelled:
+            raise
+        except Exception as error:  # noqa: BLE001 - any planning error is reported, not raised
+            self._last_planning_time = time.perf_counter() - started
+            kind = "" if isinstance(error, (PlanningError, ProblemError)) else (
+                f"{type(error).__name__}: "
+            )
+            self._fail(report, f"planning failed: {kind}{_cut(error)}", stage="",
+                       limits=resolved)
+            return
+        speed, slower, why = slower_cruise(result)
+        active = published
+        text = (
+            f"trajectory {active.trajectory_id}: {what}, loop {result.loop_time:g} s, worst "
+            f"bound {result.max_variance:.6g}, {resolved.summary()}{notes}"
+            + (f"; slower cruise: {why}" if slower else f", cruise {speed:g} m/s")
+            + f", transition {active.trajectory.transition_duration:.3f} s, planned in "
+            f"{self._last_planning_time:.2f} s ({report.reason})"
+        )
+        if slower:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+        self._publish_status(PlannerStatus.STATE_OK, report, text, limits=resolved)
+
+    def _publish_plan(
+        self, result: Plan, problem: Problem, resolved: ResolvedLimits,
+        settings: PlannerSettings, report: _Request, progress: Callable[[str, float], None],
+        token: CancelToken, started: float,
+    ) -> _Active:
+        """Join the active trajectory (timing contract) and publish; the new active one."""
         loop = result.trajectory
-        limits = Limits(settings.vehicle.v_max, settings.vehicle.a_max, settings.vehicle.j_max)
+        vehicle = resolved.vehicle
+        limits = Limits(vehicle.v_max, vehicle.a_max, vehicle.j_max)
         clock = self.get_clock()
-        trajectory = PrefixedTrajectory(loop=loop)
-        flown_limits = limits
-        start_ns = clock.now().nanoseconds
-        if active is not None:
-            budget_ns = int(settings.planning_budget * _NS)
-            for _ in range(3):
-                earliest_ns = max(clock.now().nanoseconds + budget_ns, active.start_ns)
+        active = self._active
+        budget_ns = settings.planning_budget_ns
+        margin_ns = budget_ns // 4
+        trajectory, flown, start_ns = PrefixedTrajectory(loop=loop), limits, None
+        for attempt in range(SWITCH_ATTEMPTS):
+            progress("transition", attempt / SWITCH_ATTEMPTS)
+            begin_ns = clock.now().nanoseconds
+            if active is not None:
+                earliest_ns = max(begin_ns + budget_ns + margin_ns, active.start_ns)
                 switch, transition = self._transition(
                     active, (earliest_ns - active.start_ns) / _NS, loop, limits
                 )
                 start_ns = active.start_ns + round(switch * _NS)
                 trajectory = transition.trajectory
-                flown_limits = _widest(limits, transition.limits)
-                if clock.now().nanoseconds < earliest_ns - budget_ns // 4:
-                    break
-            else:
-                raise PlanningError(
-                    f"the transition could not be computed within planning_budget_s = "
-                    f"{settings.planning_budget:g} s; increase it"
-                )
-        with self._lock:
-            self._trajectory_count += 1
-            trajectory_id = self._trajectory_count
-        return _Outcome(
-            request,
-            time.perf_counter() - started,
-            _Active(trajectory_id, trajectory, start_ns, result, problem, flown_limits),
-            stamp_ns=clock.now().nanoseconds,
+                flown = _widest(limits, transition.limits)
+            message = trajectory_to_msg(
+                trajectory, result, trajectory_id=self._trajectory_count + 1,
+                start_ns=start_ns or 0, stamp_ns=0, frame_id=settings.frame_id,
+            )
+            stamp_ns = clock.now().nanoseconds
+            if start_ns is None or start_ns - stamp_ns >= budget_ns:
+                break
+            # Too slow (a loaded machine): switch later, with a margin the size of this try.
+            margin_ns = max(2 * margin_ns, 2 * (stamp_ns - begin_ns))
+        else:
+            raise PlanningError(
+                f"the transition could not be computed within planning_budget_s = "
+                f"{settings['planning_budget_s']:g} s (tried {SWITCH_ATTEMPTS} times); "
+                "increase it"
+            )
+        token.finish()  # published from here on, whatever comes in
+        if start_ns is None:  # a first trajectory starts when it is published
+            start_ns = stamp_ns
+        message.header.stamp = ns_to_time(stamp_ns)
+        message.start_stamp = ns_to_time(start_ns)
+        self._trajectory_count += 1
+        self._trajectory_pub.publish(message)
+        self._last_planning_time = time.perf_counter() - started
+        published = _Active(self._trajectory_count, trajectory, start_ns, result, problem,
+                            flown, resolved)
+        self._active = published
+        self._path_pub.publish(path_from_trajectory(
+            trajectory, start_ns=start_ns, stamp_ns=stamp_ns, frame_id=settings.frame_id,
+            spacing=settings["path_spacing_s"],
+        ))
+        self._markers_pub.publish(
+            markers_from_plan(problem, result, stamp_ns=stamp_ns, frame_id=settings.frame_id)
         )
+        return published
 
     @staticmethod
     def _transition(
@@ -495,71 +718,55 @@ class PlannerNode(Node):
 
     # ----------------------------------------------------------------------------- publishing
 
-    def _publish_outcomes(self) -> None:
-        with self._lock:
-            outcomes, self._outcomes = self._outcomes, []
-        for outcome in outcomes:
-            self._last_planning_time = outcome.planning_time
-            if outcome.active is None:
-                self._fail(outcome.request.request_id, f"planning failed: {outcome.error}")
-                continue
-            active = outcome.active
-            self._published = active
-            settings = outcome.request.settings
-            frame = settings.frame_id
-            now_ns = self.get_clock().now().nanoseconds
-            self._trajectory_pub.publish(
-                trajectory_to_msg(
-                    active.trajectory, active.plan, trajectory_id=active.trajectory_id,
-                    start_ns=active.start_ns, stamp_ns=now_ns, frame_id=frame,
-                )
-            )
-            self._path_pub.publish(
-                path_from_trajectory(
-                    active.trajectory, start_ns=active.start_ns, stamp_ns=now_ns,
-                    frame_id=frame, spacing=settings.path_spacing,
-                )
-            )
-            self._markers_pub.publish(
-                markers_from_plan(active.problem, active.plan, stamp_ns=now_ns, frame_id=frame)
-            )
-            message = (
-                f"trajectory {active.trajectory_id}: {len(active.problem.pois)} POIs, loop "
-                f"{active.plan.loop_time:g} s, worst bound {active.plan.max_variance:.6g}, "
-                f"transition {active.trajectory.transition_duration:.3f} s, planned in "
-                f"{outcome.planning_time:.2f} s ({outcome.request.reason})"
-            )
-            self.get_logger().info(message)
-            self._publish_status(PlannerStatus.STATE_OK, outcome.request.request_id, message)
+    def _fail(self, request: _Request, reason: str, *, stage: str = "",
+              limits: ResolvedLimits | None = None) -> None:
+        reason = _cut(reason)
+        self.get_logger().error(f"request {request.request_id}: {reason}")
+        self._publish_status(PlannerStatus.STATE_FAILED, request, reason, stage=stage,
+                             limits=limits)
 
-    def _fail(self, request_id: int, reason: str) -> None:
-        self.get_logger().error(reason)
-        self._publish_status(PlannerStatus.STATE_FAILED, request_id, reason)
-
-    def _publish_status(self, state: int, request_id: int, message: str) -> None:
+    def _publish_status(
+        self, state: int, request: _Request | None, message: str, *, stage: str = "",
+        fraction: float = 0.0, limits: ResolvedLimits | None = None,
+    ) -> None:
+        """Publish a status (from either thread) with the published trajectory's figures."""
+        active = self._active
         status = PlannerStatus(
-            header=Header(
-                stamp=ns_to_time(self.get_clock().now().nanoseconds),
-                frame_id=self._settings.frame_id,
-            ),
+            header=Header(stamp=ns_to_time(self.get_clock().now().nanoseconds),
+                          frame_id=self._settings.frame_id),
             state=state,
-            message=message,
-            request_id=request_id,
+            message=_cut(message),
+            stage=stage,
+            fraction=float(min(max(fraction, 0.0), 1.0)),
             planning_time=float(self._last_planning_time),
         )
-        published = self._published
-        if published is not None:
-            status.trajectory_id = published.trajectory_id
-            status.loop_time = float(published.plan.loop_time)
-            status.worst_bound = float(published.plan.max_variance)
-        self._status_pub.publish(status)
+        if request is not None:
+            status.request_id = request.request_id
+            status.source = request.source
+            if request.stamp is not None:
+                status.input_stamp = request.stamp
+        if active is not None:
+            status.trajectory_id = active.trajectory_id
+            status.loop_time = float(active.plan.loop_time)
+            status.worst_bound = float(active.plan.max_variance)
+            status.cruise_speed, status.slower_cruise, status.slower_cruise_reason = (
+                slower_cruise(active.plan)
+            )
+        shown = limits if limits is not None else (active.resolved if active else None)
+        if shown is not None:
+            for name in LIMIT_NAMES:
+                setattr(status, name, shown.value(name))
+                setattr(status, f"{name}_source", shown.sources[name])
+        with self._status_lock:
+            self._status_pub.publish(status)
 
     def destroy_node(self) -> None:
-        """Stop the worker (an optimiser run in progress is abandoned), then the node."""
-        with self._lock:
-            self._stopping = True
-            self._lock.notify_all()
-        self._worker.join(timeout=1.0)
+        """Cancel the running plan, stop the planner thread, then destroy the node."""
+        self._stop.set()
+        self._queue.stop()
+        self._worker.join(timeout=10.0)
+        if self._worker.is_alive():  # pragma: no cover - a plan that ignores cancellation
+            self.get_logger().error("the planner thread did not stop within 10 s")
         super().destroy_node()
 
 
@@ -568,14 +775,37 @@ def _widest(new: Limits, old: Limits) -> Limits:
     return Limits(max(new.v_max, old.v_max), max(new.a_max, old.a_max), new.j_max)
 
 
-def main(args: list[str] | None = None) -> None:
+def _user_arguments(argv: Sequence[str]) -> list[str]:
+    """The arguments that are not ROS arguments (between the program and --ros-args)."""
+    user = []
+    for argument in argv[1:]:
+        if argument == "--ros-args":
+            break
+        user.append(argument)
+    return user
+
+
+def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``ros2 run ftop_ros planner_node``: init, spin, clean shutdown.
 
-    rclpy's own signal handlers are off (see shared notes: they occasionally end in an
-    RCLError); SIGINT and SIGTERM are handled here, also when the node was started in the
-    background with SIGINT ignored, and end the spin loop.
+    ``-h``/``--help`` prints the usage and exits 0. rclpy's own signal handlers are off (see
+    shared notes: they occasionally end in an RCLError); SIGINT and SIGTERM end the spin loop,
+    cancel the running plan and stop the planner thread, and the process exits 0. A
+    configuration error at start-up exits 2 with one line naming it.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    argv = list(sys.argv if args is None else args)
+    program = "planner_node"
+    extra = _user_arguments(argv)
+    if "-h" in extra or "--help" in extra:
+        try:
+            print(usage(program), flush=True)
+        except BrokenPipeError:  # `planner_node --help | head`
+            pass
+        return 0
+    if extra:
+        print(f"{program}: error: unrecognized arguments: {' '.join(extra)} "
+              f"(parameters go after --ros-args: -p NAME:=VALUE; see --help)", file=sys.stderr)
+        return EXIT_CONFIGURATION_ERROR
     stop = threading.Event()
 
     def request_stop(signum: int, frame: object) -> None:
@@ -584,15 +814,31 @@ def main(args: list[str] | None = None) -> None:
 
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, request_stop)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:  # noqa: BLE001 - malformed --ros-args
+        print(f"{program}: error: {error}", file=sys.stderr)
+        return EXIT_CONFIGURATION_ERROR
     node = None
     executor = SingleThreadedExecutor()
     try:
-        node = PlannerNode()
+        try:
+            node = PlannerNode(stop=stop)
+        except (ConfigurationError, InvalidParameterTypeException,
+                InvalidParameterValueException) as error:
+            print(f"{program}: configuration error: {error}", file=sys.stderr)
+            return EXIT_CONFIGURATION_ERROR
+        except PlanCancelled:
+            return 0  # stopped while loading the start-up problem file
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                break
+            except Exception:  # noqa: BLE001 - nothing raised in a callback ends the spin loop
+                node.get_logger().error("callback failed: " + traceback.format_exc(limit=8))
+        return 0
     finally:
         executor.shutdown()
         if node is not None:
@@ -601,5 +847,4 @@ def main(args: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
-
+    sys.exit(main())

@@ -7,17 +7,22 @@
 #   0 <= tau < transition_duration: evaluate the transition segments at tau.
 #   tau >= transition_duration:     evaluate the loop segments at the loop time
 #                                   (tau - transition_duration) mod period.
-# A first trajectory has no transition (transition_duration = 0): loop time = tau mod period.
-# A replanned one starts at start_stamp (the switch time: at least the planner's
-# planning_budget_s after it was published) from the state of the previously published
-# trajectory at that instant: position, velocity and acceleration are continuous there, and
-# again where the transition joins the loop (at loop time 0). A tracker keeps flying the
-# previous trajectory until start_stamp and switches to the new one exactly then.
+# A first trajectory has no transition (transition_duration = 0) and starts when it is
+# published (start_stamp = header.stamp): loop time = tau mod period.
+# A replanned one starts at start_stamp, the switch time, with
+#     start_stamp >= header.stamp + planning_budget_s       (the planner's parameter)
+# i.e. at least the budget after the planner published it (on the planner's clock), from the
+# state of the previously published trajectory at that instant: position, velocity and
+# acceleration are continuous there, and again where the transition joins the loop (at loop
+# time 0). A tracker keeps flying the previous trajectory until start_stamp and switches to the
+# new one exactly then. Every stamp of the planner (header, start_stamp, status, path poses)
+# is on one clock, the node's ROS clock (sim time with use_sim_time).
 
 # stamp: when the planner published this message; frame_id: frame of every position ("map").
 std_msgs/Header header
 
-# Identifier, increasing by one with each trajectory one planner_node run publishes (first: 1).
+# Identifier, increasing by one with each trajectory one planner_node run publishes (first: 1,
+# no gaps); PlannerStatus.trajectory_id names the trajectory a status refers to.
 uint64 trajectory_id
 
 # Time origin (tau = 0) of this trajectory, see the timing contract above.

@@ -1,0 +1,371 @@
+"""planner_node's parameters and the rules that turn them into a planning problem (no rclpy).
+
+- :data:`PARAMETERS`: every parameter once, with its default, range and description (the node
+  declares them from this table, ``planner_node --help`` prints it, the README copies it).
+- :func:`settings_from_parameters`: validated :class:`PlannerSettings` of parameter values
+  (integers are accepted for doubles, as ROS users write them: ``-p v_max:=10``).
+- :func:`resolve_limits`: the limits a plan uses and where each came from. A limit comes from
+  the problem file unless its parameter was set (on the command line, in a parameter file or
+  at run time); a parameter left alone does not override the file; without a file, the
+  parameter's default. With ``use_vehicle_limits``, the autopilot's smaller limits win
+  (lean angle as ``g tan(angle)``; a 0 field is "unknown" and ignored).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from ftop_core.planning.plan import PlanOptions
+from ftop_core.planning.problem import Problem, Vehicle
+
+__all__ = [
+    "GRAVITY",
+    "LIMIT_NAMES",
+    "PARAMETERS",
+    "REPLAN_PARAMETERS",
+    "ParameterSpec",
+    "PlannerSettings",
+    "ResolvedLimits",
+    "VehicleLimitValues",
+    "coerce_value",
+    "resolve_limits",
+    "settings_from_parameters",
+    "usage",
+    "vehicle_limit_values",
+]
+
+#: Standard gravity, m/s^2: a lean angle limit theta bounds the horizontal acceleration at
+#: constant altitude by GRAVITY * tan(theta).
+GRAVITY = 9.80665
+
+#: Smallest jerk limit accepted (m/s^3); 0 means none.
+MIN_JERK = 0.01
+
+SOURCE_PARAMETER, SOURCE_FILE, SOURCE_DEFAULT, SOURCE_VEHICLE = (
+    "parameter", "file", "default", "vehicle"
+)
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter: default (its type is the parameter's type), range, description."""
+
+    name: str
+    default: float | int | str | bool
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    @property
+    def kind(self) -> str:
+        """"double", "integer", "string" or "bool"."""
+        if isinstance(self.default, bool):
+            return "bool"
+        if isinstance(self.default, float):
+            return "double"
+        if isinstance(self.default, int):
+            return "integer"
+        return "string"
+
+    def range_text(self) -> str:
+        """The accepted values, for messages and --help."""
+        if self.choices:
+            return " | ".join(self.choices)
+        if self.low is not None and self.high is not None:
+            return f"[{self.low:g}, {self.high:g}]"
+        if self.kind == "bool":
+            return "true | false"
+        return "any" if not self.read_only else "read-only"
+
+
+PARAMETERS: dict[str, ParameterSpec] = {
+    spec.name: spec
+    for spec in (
+        ParameterSpec("v_max", 16.0, "Speed limit v_max, m/s. The problem file's unless set.",
+                      0.01, 200.0),
+        ParameterSpec("a_max", 17.3, "Acceleration limit a_max, m/s^2. The problem file's unless "
+                      "set.", 0.01, 500.0),
+        ParameterSpec("j_max", 0.0, "Jerk limit j_max, m/s^3, 0 = none. The problem file's "
+                      "unless set.", 0.0, 1.0e5),
+        ParameterSpec("sampling_rate_hz", 1.0, "Sampling rate f_s of the POI observations, Hz. "
+                      "The problem file's unless set.", 0.001, 1000.0),
+        ParameterSpec("altitude", 20.0, "Flight altitude, m (z in frame_id). The problem file's "
+                      "unless set.", -1000.0, 10000.0),
+        ParameterSpec("use_vehicle_limits", True, "Plan within the autopilot's limits received "
+                      "on `vehicle_limits` (the smaller of the node's and the vehicle's)."),
+        ParameterSpec("frame_id", "map", "Frame of the POIs and of every published position "
+                      "(ENU).", read_only=True),
+        ParameterSpec("problem_file", "", "Problem YAML (ftop format) planned at start-up and "
+                      "whenever set; empty: wait for `pois`. Loaded off the executor, bounded by "
+                      "problem_file_timeout_s and 16 MiB."),
+        ParameterSpec("problem_file_timeout_s", 30.0, "Longest time loading problem_file may "
+                      "take, s.", 1.0, 600.0),
+        ParameterSpec("max_pois", 5000, "PoiArrays and problem files with more POIs are "
+                      "rejected (validation memory grows with the square of the count).",
+                      2, 100000),
+        ParameterSpec("planning_budget_s", 2.0, "A replanned trajectory starts (switches) at "
+                      "least this long after it is published, s: the tracker's time to receive "
+                      "it.", 0.1, 60.0),
+        ParameterSpec("area_half_size_m", 10000.0, "POIs with |x| or |y| above this, m, are "
+                      "rejected.", 1.0, 1.0e6),
+        ParameterSpec("path_spacing_s", 0.5, "Time between the poses of the published path, s.",
+                      0.01, 10.0),
+        ParameterSpec("observations_method", "exact", "Observations per POI: 'exact' (minimiser "
+                      "of the bound) or 'gka' (greedy knockdown, Alg. 1).",
+                      choices=("exact", "gka")),
+        ParameterSpec("tour_seed", 0, "Seed of the tour heuristic.", 0, 2**31 - 1),
+        ParameterSpec("knot_spacing_s", 0.1, "Target knot spacing of the region B-splines, s.",
+                      0.01, 1.0),
+    )
+}
+
+#: Parameters whose change triggers a replan (problem_file triggers a load, then a replan).
+REPLAN_PARAMETERS = frozenset(PARAMETERS) - {
+    "path_spacing_s", "frame_id", "problem_file", "problem_file_timeout_s", "max_pois"
+}
+
+#: The limits of a plan, in status order, with the parameter each comes from.
+LIMIT_NAMES = ("v_max", "a_max", "j_max", "altitude", "sampling_rate")
+_LIMIT_PARAMETER = {"v_max": "v_max", "a_max": "a_max", "j_max": "j_max",
+                    "altitude": "altitude", "sampling_rate": "sampling_rate_hz"}
+
+
+def coerce_value(spec: ParameterSpec, value: Any) -> Any:
+    """``value`` as the parameter's type where that loses nothing (an integer for a double).
+
+    Raises:
+        ValueError: the value has the wrong type or is outside the range (says which).
+    """
+    kind = spec.kind
+    if kind == "double":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{spec.name}: expected a number, got {_quote(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"{spec.name}: must be finite, got {value!r}")
+    elif kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{spec.name}: expected an integer, got {_quote(value)}")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise ValueError(f"{spec.name}: expected true or false, got {_quote(value)}")
+    elif not isinstance(value, str):
+        raise ValueError(f"{spec.name}: expected a string, got {_quote(value)}")
+    if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
+        raise ValueError(f"{spec.name}: {value!r} is out of range {spec.range_text()}")
+    if spec.choices and value not in spec.choices:
+        raise ValueError(f"{spec.name}: expected {spec.range_text()}, got {_quote(value)}")
+    return value
+
+
+def _quote(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Validated parameter values (SI units); ``values`` holds every parameter by name."""
+
+    values: Mapping[str, Any]
+    options: PlanOptions
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    @property
+    def frame_id(self) -> str:
+        """Frame of POIs and outputs."""
+        return str(self.values["frame_id"])
+
+    @property
+    def planning_budget_ns(self) -> int:
+        """planning_budget_s in integer nanoseconds."""
+        return round(float(self.values["planning_budget_s"]) * 1e9)
+
+
+def settings_from_parameters(values: Mapping[str, Any]) -> PlannerSettings:
+    """Validate parameter values (every name of :data:`PARAMETERS`); ValueError says why not."""
+    checked = {name: coerce_value(spec, values[name]) for name, spec in PARAMETERS.items()}
+    if not checked["frame_id"]:
+        raise ValueError("frame_id: must not be empty")
+    if 0.0 < checked["j_max"] < MIN_JERK:
+        raise ValueError(f"j_max: must be 0 (no jerk limit) or >= {MIN_JERK:g}, "
+                         f"got {checked['j_max']!r}")
+    options = PlanOptions(
+        observations=checked["observations_method"],
+        tour_seed=checked["tour_seed"],
+        knot_spacing=checked["knot_spacing_s"],
+        workers=1,  # the node plans in a thread: never fork a multi-threaded process
+    )
+    return PlannerSettings(values=checked, options=options)
+
+
+@dataclass(frozen=True)
+class VehicleLimitValues:
+    """The autopilot's limits of an ftop_msgs/VehicleLimits (None = unknown)."""
+
+    autopilot: str = ""
+    v_max: float | None = None
+    a_max: float | None = None
+    lean_angle_max: float | None = None
+    j_max: float | None = None
+
+    @property
+    def a_max_from_lean(self) -> float | None:
+        """The acceleration bound g tan(lean_angle_max), m/s^2 (None if the angle is unknown)."""
+        if self.lean_angle_max is None:
+            return None
+        return GRAVITY * math.tan(self.lean_angle_max)
+
+
+def vehicle_limit_values(
+    autopilot: str, v_max: float, a_max: float, lean_angle_max: float, j_max: float
+) -> VehicleLimitValues:
+    """Checked values of a VehicleLimits message: 0 means unknown.
+
+    Raises:
+        ValueError: a field is negative or not finite, a known limit is below the smallest
+            value the node's own parameter accepts, or a lean angle is not below pi/2.
+    """
+    fields = {"v_max": v_max, "a_max": a_max, "lean_angle_max": lean_angle_max, "j_max": j_max}
+    known: dict[str, float | None] = {}
+    for name, value in fields.items():
+        value = float(value)
+        if not math.isfinite(value) or value < 0:
+            raise ValueError(f"vehicle_limits.{name}: must be >= 0 and finite (0 = unknown), "
+                             f"got {value!r}")
+        known[name] = value if value > 0 else None
+    lean = known["lean_angle_max"]
+    if lean is not None and not lean < math.pi / 2:
+        raise ValueError(f"vehicle_limits.lean_angle_max: must be below pi/2 rad, got {lean!r}")
+    smallest = {"v_max": PARAMETERS["v_max"].low, "a_max": PARAMETERS["a_max"].low,
+                "j_max": MIN_JERK, "lean_angle_max": math.atan(PARAMETERS["a_max"].low / GRAVITY)}
+    for name, low in smallest.items():
+        value = known[name]
+        if value is not None and low is not None and value < low:
+            raise ValueError(f"vehicle_limits.{name}: {value!r} is below the smallest value "
+                             f"accepted, {low:.4g} (0 = unknown)")
+    return VehicleLimitValues(autopilot=str(autopilot)[:40], **known)
+
+
+@dataclass(frozen=True)
+class ResolvedLimits:
+    """The vehicle and sampling rate a plan uses, with the source of each limit.
+
+    ``sources`` maps each of :data:`LIMIT_NAMES` to "parameter", "file", "default" or
+    "vehicle"; ``notes`` says in words where the vehicle's limits won.
+    """
+
+    vehicle: Vehicle
+    sampling_rate: float
+    sources: Mapping[str, str]
+    notes: tuple[str, ...] = field(default=())
+
+    def value(self, name: str) -> float:
+        """The value of one of :data:`LIMIT_NAMES` (j_max: 0 = none)."""
+        if name == "sampling_rate":
+            return self.sampling_rate
+        number = getattr(self.vehicle, name)
+        return 0.0 if number is None else float(number)
+
+    def summary(self) -> str:
+        """One line: every limit with its source."""
+        parts = []
+        for name in LIMIT_NAMES:
+            number = self.value(name)
+            shown = "none" if name == "j_max" and number == 0 else f"{number:g}"
+            parts.append(f"{name} {shown} ({self.sources[name]})")
+        return ", ".join(parts)
+
+
+def resolve_limits(
+    settings: PlannerSettings,
+    explicit: Collection[str],
+    file_problem: Problem | None,
+    vehicle_limits: VehicleLimitValues | None,
+) -> ResolvedLimits:
+    """Limits for a plan, each with its source (see the module docstring).
+
+    Parameter if set, else the problem file's, else the default; then capped by the vehicle's
+    when ``use_vehicle_limits``.
+
+    ``explicit`` names the parameters that were set (overrides at start-up, or set at run time).
+    """
+    values: dict[str, float | None] = {}
+    sources: dict[str, str] = {}
+    for name in LIMIT_NAMES:
+        parameter = _LIMIT_PARAMETER[name]
+        if parameter in explicit:
+            number, source = settings[parameter], SOURCE_PARAMETER
+        elif file_problem is not None:
+            number = (file_problem.sampling_rate if name == "sampling_rate"
+                      else getattr(file_problem.vehicle, name))
+            source = SOURCE_FILE
+        else:
+            number, source = PARAMETERS[parameter].default, SOURCE_DEFAULT
+        if name == "j_max" and number is not None and float(number) == 0.0:
+            number = None  # the parameter's 0 means "no jerk limit"
+        values[name] = None if number is None else float(number)
+        sources[name] = source
+    notes: dict[str, str] = {}  # per limit, the vehicle's smallest cap that won
+    if vehicle_limits is not None and settings["use_vehicle_limits"]:
+        caps = {
+            "v_max": [(vehicle_limits.v_max, "v_max")],
+            "a_max": [(vehicle_limits.a_max, "a_max"),
+                      (vehicle_limits.a_max_from_lean,
+                       f"g tan(lean_angle_max {vehicle_limits.lean_angle_max or 0:.4g} rad)")],
+            "j_max": [(vehicle_limits.j_max, "j_max")],
+        }
+        for name, candidates in caps.items():
+            for cap, what in candidates:
+                current = values[name]
+                if cap is not None and (current is None or cap < current):
+                    values[name], sources[name] = cap, SOURCE_VEHICLE
+                    label = vehicle_limits.autopilot or "vehicle"
+                    notes[name] = f"{name} {cap:.4g} from the {label}'s {what}"
+    v_max, a_max = values["v_max"], values["a_max"]
+    assert v_max is not None and a_max is not None and values["altitude"] is not None
+    assert values["sampling_rate"] is not None
+    return ResolvedLimits(
+        vehicle=Vehicle(v_max=v_max, a_max=a_max, altitude=values["altitude"],
+                        j_max=values["j_max"]),
+        sampling_rate=values["sampling_rate"],
+        sources=sources,
+        notes=tuple(notes.values()),
+    )
+
+
+def usage(program: str = "planner_node") -> str:
+    """The text of ``planner_node --help``: synopsis, parameters with defaults and ranges."""
+    lines = [
+        f"usage: {program} [-h] [--ros-args [-p NAME:=VALUE]... [--params-file FILE] "
+        "[-r __ns:=/NAMESPACE]]",
+        "",
+        "Plans f-TOP persistent-monitoring trajectories (ftop_msgs/Trajectory on `trajectory`,",
+        "progress and limits on `status`) for the POIs of problem_file or of `pois`",
+        "(ftop_msgs/PoiArray), within the node's and the vehicle's limits (`vehicle_limits`).",
+        "",
+        "Limits (v_max, a_max, j_max, altitude, sampling_rate_hz) come from the problem file",
+        "unless the parameter is set; with use_vehicle_limits, the vehicle's smaller ones win.",
+        "",
+        "parameters (name, type, default, accepted values):",
+    ]
+    width = max(len(name) for name in PARAMETERS)
+    for spec in PARAMETERS.values():
+        default = repr(spec.default) if spec.kind == "string" else str(spec.default).lower() \
+            if spec.kind == "bool" else f"{spec.default:g}"
+        lines.append(f"  {spec.name:<{width}}  {spec.kind:<7}  {default:<8}  "
+                     f"{spec.range_text()}")
+        lines.append(f"  {'':<{width}}  {spec.description}")
+    lines += [
+        "",
+        "exit status: 0 after a clean shutdown (also on SIGINT or SIGTERM, in any state);",
+        "2 on a configuration error at start-up (an invalid parameter or problem_file).",
+    ]
+    return "\n".join(lines)
