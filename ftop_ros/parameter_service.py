@@ -4,8 +4,10 @@ rclpy's :class:`rclpy.parameter_service.ParameterService` converts each incoming
 ``rcl_interfaces/Parameter`` with ``Parameter.from_parameter_msg``, which raises ValueError for a
 ParameterValue type it does not know (e.g. 200) or TypeError for a value that does not match;
 the exception leaves the service callback and ends the node's spin loop. Anything a node's own
-parameter callbacks raise would do the same. :class:`GuardedParameterService` answers such a
-request with an unsuccessful result that says why, per parameter, and keeps the node up.
+parameter callbacks raise would do the same. And an empty parameter name passes rclpy's check
+for undeclared parameters, so a request could declare a parameter "".
+:class:`GuardedParameterService` answers such a request with an unsuccessful result that says
+why, per parameter, and keeps the node up.
 
 Use: ``Node(..., start_parameter_services=False)`` then ``GuardedParameterService(node)``.
 """
@@ -29,8 +31,14 @@ def _failure(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
 
 
-def _parameter(message: Any) -> Parameter:
-    """The rclpy Parameter of a message; ValueError names what is wrong."""
+def _parameter(node: Any, message: Any) -> Parameter:
+    """The rclpy Parameter of a message; ValueError names what is wrong.
+
+    Undeclared names are refused here: rclpy 7.1's own check lets an empty name through (it
+    tests ``any()`` of the undeclared names, and "" is falsy), which declares a parameter "".
+    """
+    if not node.has_parameter(message.name):
+        raise ValueError(f"parameter '{message.name[:80]}' is not declared by this node")
     try:
         return Parameter.from_parameter_msg(message)
     except (ValueError, TypeError) as error:
@@ -47,7 +55,7 @@ class GuardedParameterService(ParameterService):
         node = self._get_node()
         for message in request.parameters:
             try:
-                result = node.set_parameters_atomically([_parameter(message)])
+                result = node.set_parameters_atomically([_parameter(node, message)])
             except ValueError as error:
                 result = _failure(str(error))
             except Exception as error:  # noqa: BLE001 - answer, never end the spin loop
@@ -59,7 +67,7 @@ class GuardedParameterService(ParameterService):
     def _set_parameters_atomically_callback(self, request: Any, response: Any) -> Any:
         node = self._get_node()
         try:
-            parameters = [_parameter(message) for message in request.parameters]
+            parameters = [_parameter(node, message) for message in request.parameters]
             response.result = node.set_parameters_atomically(parameters)
         except ValueError as error:
             response.result = _failure(str(error))

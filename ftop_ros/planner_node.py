@@ -152,6 +152,7 @@ POI_QOS = QoSProfile(
 PROGRESS_INTERVAL_S = 0.2  # at most 5 progress statuses a second
 MESSAGE_LIMIT = 1000  # characters of a status message or log line quoting an input
 SWITCH_ATTEMPTS = 4  # transition computations before giving up on the timing contract
+POI_FALLBACK = 3  # queued PoiArrays validated at most per plan (newest first)
 
 _NS = 1_000_000_000
 
@@ -522,28 +523,32 @@ class PlannerNode(Node):
     def _inputs(
         self, batch: Sequence[_Request]
     ) -> tuple[bool, set[int], ResolvedLimits]:
-        """Validate the batch's newest valid file and PoiArray and commit them.
+        """Validate the batch's newest file and newest valid PoiArray and commit them.
 
-        For each kind of input, the newest is tried first and older ones only if it is
-        rejected (as if each had been applied in turn); each rejected one gets its status.
+        Only the newest problem_file request of a batch is loaded (older ones are superseded:
+        a load may take seconds). PoiArrays are tried newest first, older ones (up to
+        POI_FALLBACK in all) only if the newer is rejected, as if each had been applied in
+        turn; each rejected one gets its failed status, older ones are superseded.
         Returns (anything to plan, ids of rejected requests, the limits to plan with).
         """
         newest = batch[-1]
         settings = newest.settings
         rejected: set[int] = set()
         file_result: tuple[_Request, Problem | None] | None = None
-        for request in reversed([r for r in batch if r.source == "problem_file"]):
+        files = [r for r in batch if r.source == "problem_file"]
+        self._supersede(files[:-1])
+        if files:
+            request = files[-1]
             if not request.path:
                 file_result = (request, None)
-                break
-            self._publish_status(PlannerStatus.STATE_PLANNING, request, request.reason,
-                                 stage="loading")
-            try:
-                file_result = (request, self._load_file(request.path, settings))
-                break
-            except ProblemError as error:
-                rejected.add(request.request_id)
-                self._fail(request, f"problem_file rejected: {error}", stage="loading")
+            else:
+                self._publish_status(PlannerStatus.STATE_PLANNING, request, request.reason,
+                                     stage="loading")
+                try:
+                    file_result = (request, self._load_file(request.path, settings))
+                except ProblemError as error:
+                    rejected.add(request.request_id)
+                    self._fail(request, f"problem_file rejected: {error}", stage="loading")
         with self._state_lock:
             file_id = -1
             if file_result is not None:
@@ -555,7 +560,9 @@ class PlannerNode(Node):
             file_problem = self._file_problem
         resolved = resolve_limits(settings, newest.explicit, file_problem, newest.vehicle_limits)
         pois_result: tuple[_Request, tuple[Poi, ...]] | None = None
-        for request in reversed([r for r in batch if r.source == "pois"]):
+        arrays = [r for r in batch if r.source == "pois"]
+        self._supersede(arrays[:-POI_FALLBACK])
+        for request in reversed(arrays[-POI_FALLBACK:]):
             assert request.message is not None
             try:
                 problem = problem_from_poi_array(
@@ -579,6 +586,13 @@ class PlannerNode(Node):
             r.source not in ("pois", "problem_file") for r in batch
         )
         return changed, rejected, resolved
+
+    def _supersede(self, requests: Sequence[_Request]) -> None:
+        if requests:
+            ids = ", ".join(str(r.request_id) for r in requests[-10:])
+            more = f" (and {len(requests) - 10} more)" if len(requests) > 10 else ""
+            self.get_logger().info(f"requests {ids}{more} superseded by newer "
+                                   f"{requests[0].source} inputs")
 
     def _run(self, batch: Sequence[_Request], token: CancelToken) -> None:
         changed, rejected, resolved = self._inputs(batch)
@@ -655,6 +669,7 @@ class PlannerNode(Node):
         budget_ns = settings.planning_budget_ns
         margin_ns = budget_ns // 4
         trajectory, flown, start_ns = PrefixedTrajectory(loop=loop), limits, None
+        self._wait_for_clock(report, progress)
         for attempt in range(SWITCH_ATTEMPTS):
             progress("transition", attempt / SWITCH_ATTEMPTS)
             begin_ns = clock.now().nanoseconds
@@ -700,6 +715,21 @@ class PlannerNode(Node):
             markers_from_plan(problem, result, stamp_ns=stamp_ns, frame_id=settings.frame_id)
         )
         return published
+
+    def _wait_for_clock(self, report: _Request, progress: Callable[[str, float], None]) -> None:
+        """With use_sim_time, publish nothing before the first /clock (stamps would be 0)."""
+        if self.get_clock().now().nanoseconds > 0:
+            return
+        self.get_logger().warning(
+            f"request {report.request_id}: planned; waiting for /clock (use_sim_time is true) "
+            "before publishing"
+        )
+        self._publish_status(PlannerStatus.STATE_PLANNING, report,
+                             "planned; waiting for /clock (use_sim_time is true)",
+                             stage="waiting for /clock")
+        while self.get_clock().now().nanoseconds == 0:
+            progress("waiting for /clock", 0.0)  # raises if cancelled
+            self._stop.wait(0.05)
 
     @staticmethod
     def _transition(

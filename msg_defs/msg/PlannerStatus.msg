@@ -47,7 +47,8 @@ builtin_interfaces/Time input_stamp
 
 # Progress of the running request (STATE_PLANNING): the stage ("queued", "loading",
 # "validating", then the optimiser's stages such as "tour", "observations", "regions", "bound",
-# then "transition") and the fraction of that stage done, 0..1. For STATE_FAILED, the stage at
+# then "waiting for /clock" (use_sim_time before the first /clock: nothing is published with a
+# zero stamp), "transition") and the fraction of that stage done, 0..1. For STATE_FAILED, the stage at
 # which it failed; empty for STATE_IDLE and STATE_OK.
 string stage
 float64 fraction
