@@ -77,10 +77,15 @@ class ParameterSpec:
         if self.choices:
             return " | ".join(self.choices)
         if self.low is not None and self.high is not None:
-            return f"[{self.low:g}, {self.high:g}]"
+            return f"[{_number_text(self.low)}, {_number_text(self.high)}]"
         if self.kind == "bool":
             return "true | false"
         return "any" if not self.read_only else "read-only"
+
+
+def _number_text(value: float) -> str:
+    """A range end as people write it: 200, 0.01, 100000, 2147483647."""
+    return str(int(value)) if float(value).is_integer() else f"{value:g}"
 
 
 PARAMETERS: dict[str, ParameterSpec] = {

@@ -36,7 +36,7 @@ __all__ = [
 #: Largest problem file accepted, bytes (a 10 000-POI problem is about 1 MB of YAML).
 MAX_PROBLEM_FILE_BYTES = 16 * 1024 * 1024
 #: Address-space limit of the loading process, bytes (parsing YAML takes ~100x the file).
-MAX_LOADER_MEMORY_BYTES = 3 * 1024 * 1024 * 1024
+MAX_LOADER_MEMORY_BYTES = 2 * 1024 * 1024 * 1024
 
 # Runs in the child: argv = [path, memory limit]. Writes one pickle (trusted: our own child)
 # of ("ok", Problem) or ("error", message) to stdout.

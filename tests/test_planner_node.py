@@ -310,6 +310,23 @@ def test_limits_come_from_the_file_unless_set_and_the_status_says_so(fresh, file
     assert (status.v_max_source, status.a_max_source) == ("file", "parameter")
 
 
+def test_the_slower_cruise_fallback_is_reported_on_status_and_logged(fresh, tmp_path):
+    from ftop_core.planning.problem import Poi
+
+    # A 2 m disc cannot be entered at 12 m/s and left again: links are flown slower.
+    small = Problem((Poi("small", (0.0, 0.0, 20.0), 2.0, 0.5, 40.0),
+                     Poi("b", (80.0, 0.0, 20.0), 10.0, 0.5, 40.0),
+                     Poi("c", (40.0, 60.0, 20.0), 10.0, 0.5, 40.0)),
+                    Vehicle(v_max=12.0, a_max=17.3, altitude=20.0), 1.0)
+    save_problem(small, tmp_path / "small.yaml")
+    planner, client = fresh(f"problem_file:={tmp_path / 'small.yaml'}")
+    status = client.status(lambda s: s.state == s.STATE_OK, PLAN_TIMEOUT, "ok")
+    assert status.slower_cruise and status.cruise_speed < 12.0
+    assert "'small'" in status.slower_cruise_reason and "slower cruise" in status.message
+    planner.wait_for_line(lambda line: "WARN" in line and "slower cruise" in line,
+                          DISCOVERY_TIMEOUT)
+
+
 def test_vehicle_limits_cap_the_plan_and_are_reported(fresh, files):
     from ftop_msgs.msg import VehicleLimits
 

@@ -1,0 +1,110 @@
+"""planner_node's parameter rules without ROS: types, ranges, limit precedence, vehicle caps."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+
+from ftop_core.planning.problem import Poi, Problem, Vehicle
+from ftop_ros.planner_settings import (
+    GRAVITY,
+    PARAMETERS,
+    coerce_value,
+    resolve_limits,
+    settings_from_parameters,
+    usage,
+    vehicle_limit_values,
+)
+
+DEFAULTS = {name: spec.default for name, spec in PARAMETERS.items()}
+FILE = Problem(
+    (Poi("a", (0.0, 0.0, 20.0), 10.0, 0.5, 40.0), Poi("b", (50.0, 0.0, 20.0), 10.0, 0.5, 40.0)),
+    Vehicle(v_max=12.0, a_max=9.0, altitude=30.0, j_max=None),
+    2.0,
+)
+
+
+def settings(**values):
+    return settings_from_parameters({**DEFAULTS, **values})
+
+
+def test_integers_are_accepted_for_doubles_and_ranges_are_enforced():
+    assert coerce_value(PARAMETERS["v_max"], 10) == 10.0
+    assert isinstance(coerce_value(PARAMETERS["v_max"], 10), float)
+    for name, bad, words in [("v_max", -1.0, "out of range"), ("v_max", "fast", "a number"),
+                             ("v_max", True, "a number"), ("a_max", math.nan, "finite"),
+                             ("tour_seed", 1.5, "an integer"),
+                             ("observations_method", "magic", "exact | gka"),
+                             ("use_vehicle_limits", 1, "true or false")]:
+        with pytest.raises(ValueError, match=words):
+            coerce_value(PARAMETERS[name], bad)
+    with pytest.raises(ValueError, match="j_max: must be 0"):
+        settings(j_max=0.001)
+    assert settings(v_max=10).values["v_max"] == 10.0
+    assert settings().options.workers == 1  # never a forked pool from the node's threads
+
+
+@pytest.mark.parametrize(
+    ("explicit", "with_file"), list(itertools.product(
+        [(), ("v_max",), ("a_max", "altitude"), ("v_max", "a_max", "j_max", "altitude",
+                                                 "sampling_rate_hz")], [False, True])),
+)
+def test_a_limit_comes_from_the_file_unless_its_parameter_was_set(explicit, with_file):
+    chosen = settings(v_max=20.0, a_max=5.0, j_max=7.0, altitude=15.0, sampling_rate_hz=0.5)
+    resolved = resolve_limits(chosen, explicit, FILE if with_file else None, None)
+    expected_file = {"v_max": 12.0, "a_max": 9.0, "j_max": None, "altitude": 30.0,
+                     "sampling_rate": 2.0}
+    parameter_of = {"sampling_rate": "sampling_rate_hz"}
+    for name, file_value in expected_file.items():
+        parameter = parameter_of.get(name, name)
+        if parameter in explicit:
+            want, source = chosen[parameter], "parameter"
+        elif with_file:
+            want, source = file_value, "file"
+        else:
+            want, source = PARAMETERS[parameter].default, "default"
+        if name == "j_max" and want == 0.0:
+            want = None
+        got = resolved.sampling_rate if name == "sampling_rate" else getattr(
+            resolved.vehicle, name)
+        assert got == want, name
+        assert resolved.sources[name] == source, name
+
+
+def test_the_vehicles_smaller_limits_win_and_unknown_fields_are_ignored():
+    lean = 0.5
+    vehicle = vehicle_limit_values("ardupilot", 8.0, 0.0, lean, 0.0)  # a_max, j_max unknown
+    resolved = resolve_limits(settings(), (), FILE, vehicle)
+    assert resolved.vehicle.v_max == 8.0 and resolved.sources["v_max"] == "vehicle"
+    assert resolved.vehicle.a_max == pytest.approx(GRAVITY * math.tan(lean))
+    assert resolved.sources["a_max"] == "vehicle"
+    assert resolved.vehicle.j_max is None and resolved.sources["j_max"] == "file"
+    assert any("lean_angle_max" in note for note in resolved.notes)
+    # A larger vehicle limit never raises the node's own.
+    larger = vehicle_limit_values("px4", 30.0, 40.0, 1.2, 50.0)
+    resolved = resolve_limits(settings(), (), FILE, larger)
+    assert (resolved.vehicle.v_max, resolved.vehicle.a_max) == (12.0, 9.0)
+    assert resolved.vehicle.j_max == 50.0 and resolved.sources["j_max"] == "vehicle"
+    assert resolved.sources["v_max"] == "file"
+    # use_vehicle_limits false: ignored.
+    off = resolve_limits(settings(use_vehicle_limits=False), (), FILE, vehicle)
+    assert off.vehicle.v_max == 12.0 and off.sources["v_max"] == "file"
+    # The smaller of the vehicle's a_max and g tan(lean) is used.
+    both = resolve_limits(settings(), (), None, vehicle_limit_values("", 0.0, 3.0, lean, 0.0))
+    assert both.vehicle.a_max == 3.0 and both.vehicle.v_max == 16.0
+
+
+@pytest.mark.parametrize("fields", [(-1.0, 0, 0, 0), (math.nan, 0, 0, 0), (0, math.inf, 0, 0),
+                                    (0, 0, math.pi / 2, 0), (0.001, 0, 0, 0), (0, 0, 0, 1e-6)])
+def test_implausible_vehicle_limits_are_refused(fields):
+    with pytest.raises(ValueError, match="vehicle_limits"):
+        vehicle_limit_values("x", *fields)
+
+
+def test_usage_lists_every_parameter_with_default_and_range():
+    text = usage()
+    for spec in PARAMETERS.values():
+        assert spec.name in text and spec.range_text() in text
+    assert "exit status" in text
