@@ -1,14 +1,16 @@
 """Resident memory of a running planner_node against the number of messages it handled.
 
-Starts planner_node (``python -m ftop_ros.planner_node``, so PYTHONPATH selects which code runs)
-on a ROS domain of its own with discovery on loopback, publishes PoiArrays (random small POI
+Starts planner_node (``python -m ftop_ros.planner_node`` from a neutral directory, so that the
+installed package, or PYTHONPATH, selects which code runs; the first line names it) on a ROS
+domain of its own with discovery on loopback, publishes PoiArrays (random small POI
 sets of varied geometry, so that plans need region templates of many sizes; a share of them
 invalid) every ``--interval`` s and now and then sets a parameter, and prints the node's RSS
 (VmRSS of /proc) every ``--report-every`` messages, the trajectories it published, and the
 growth after warm-up.
 
     .venv/bin/python benchmarks/bench_planner_rss.py --messages 10000
-    PYTHONPATH=/path/to/other/checkout .venv/bin/python benchmarks/bench_planner_rss.py ...
+    git archive <commit> ftop_core ftop_ros | tar -x -C /tmp/old
+    PYTHONPATH=/tmp/old .venv/bin/python benchmarks/bench_planner_rss.py ...   # another version
 
 The figure that matters is ``growth after warm-up``: RSS at the end minus RSS after
 ``--warmup`` messages (issue #12's goal: under 50 MB over 10 000 messages).
@@ -22,6 +24,7 @@ import os
 import random
 import subprocess
 import sys
+import tempfile
 import time
 
 _BOOTSTRAP_GUARD = "_ROS_WHEELS_BOOTSTRAP_COMPLETE"
@@ -79,6 +82,7 @@ def main() -> None:
     parser.add_argument("--invalid-share", type=float, default=0.2)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--domain", type=int, default=100 + os.getpid() % 100)
+    parser.add_argument("--node-log", help="write planner_node's output to this file")
     args = parser.parse_args()
     _isolate(args.domain)
 
@@ -92,9 +96,17 @@ def main() -> None:
 
     env = dict(os.environ)
     env.pop(_BOOTSTRAP_GUARD, None)
+    # Run from a neutral directory, so that the installed package or PYTHONPATH decides which
+    # code runs (from the repository root, `python -m` would import the work tree's).
+    neutral = tempfile.mkdtemp(prefix="bench_planner_rss_")
+    code = subprocess.run(
+        [sys.executable, "-c", "import ftop_ros; print(ftop_ros.__file__)"], env=env,
+        cwd=neutral, capture_output=True, text=True, check=True,
+    ).stdout.strip()
+    log = open(args.node_log, "w") if args.node_log else subprocess.DEVNULL  # noqa: SIM115
     node_process = subprocess.Popen(
-        [sys.executable, "-m", "ftop_ros.planner_node"], env=env,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [sys.executable, "-m", "ftop_ros.planner_node"], env=env, cwd=neutral,
+        stdout=log, stderr=subprocess.STDOUT,
     )
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     client = rclpy.create_node("bench_planner_rss")
@@ -115,7 +127,7 @@ def main() -> None:
                 raise SystemExit("planner_node did not come up")
             rclpy.spin_once(client, timeout_sec=0.05)
         start_rss = _rss_mb(node_process.pid)
-        print(f"planner_node pid {node_process.pid}, RSS at start {start_rss:.1f} MB "
+        print(f"planner_node ({code}) pid {node_process.pid}, RSS at start {start_rss:.1f} MB "
               f"(interval {args.interval} s, {args.invalid_share:.0%} invalid)")
         print(f"{'messages':>9} {'RSS MB':>8} {'trajectories':>13} {'elapsed s':>10}")
         baseline = None
