@@ -201,7 +201,7 @@ def _trajectory_timing(message: Any) -> tuple[int, float, float]:
 
 def _tracking_intervals(phases: Sequence[tuple[int, str]], end_ns: int) -> list[tuple[int, int]]:
     intervals = []
-    for (stamp, name), following in zip(phases, [*phases[1:], (end_ns, "")], strict=True):
+    for (stamp, name), following in zip(phases, [*phases[1:], (end_ns, "")], strict=False):
         if name == "tracking":
             intervals.append((stamp, following[0]))
     return intervals
@@ -323,7 +323,7 @@ def _vehicle_spec(args: argparse.Namespace, problem: Problem, work: Path) -> Pro
         return ProcessSpec("arducopter", command, cwd=str(scratch), stop_timeout=5.0)
     return ProcessSpec("sitl_vehicle", [_executable("sitl_vehicle"), *ros_args({
         "flavour": "ardupilot",
-        "mavlink_urls": f"[udpout:127.0.0.1:{MAVLINK_PORT}]",
+        "mavlink_urls": [f"udpout:127.0.0.1:{MAVLINK_PORT}"],
     })], stop_timeout=5.0)
 
 

@@ -13,6 +13,7 @@ It imports no rclpy: it only runs processes.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -38,7 +39,9 @@ def ros_args(
     """``--ros-args`` for a node: ``-p name:=value`` per parameter, ``-r`` for remappings.
 
     Booleans are written ``true``/``false``; floats keep a decimal point (so that a double
-    parameter is not read as an integer); strings are passed as they are.
+    parameter is not read as an integer); lists become YAML flow lists with their strings
+    quoted (``['udpout:127.0.0.1:14550']``: a colon inside an unquoted string breaks the
+    parameter parser); strings are passed as they are.
     """
     args = ["--ros-args"]
     if name:
@@ -50,6 +53,10 @@ def ros_args(
     for key, value in (parameters or {}).items():
         if isinstance(value, bool):
             text = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            text = "[" + ", ".join(json.dumps(item) if isinstance(item, str) else
+                                   ("true" if item is True else "false" if item is False
+                                    else repr(item)) for item in value) + "]"
         elif isinstance(value, float):
             text = repr(value)
         else:

@@ -34,6 +34,10 @@ def test_ros_args_keep_types_as_ros_reads_them():
     assert ["-r", "__ns:=uav1"] == args[1:3]
     assert "pose:=vehicle/pose" in args
     assert "v_max:=10.0" in args and "auto_start:=true" in args and "system_id:=1" in args
+    listed = ros_args({"mavlink_urls": ["udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760"],
+                       "home": [-35.0, 149.0, 584.0]})
+    assert 'mavlink_urls:=["udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760"]' in listed
+    assert "home:=[-35.0, 149.0, 584.0]" in listed
 
 
 def test_output_is_prefixed_logged_and_waitable(tmp_path):
