@@ -401,6 +401,7 @@ def run(args: argparse.Namespace) -> int:
         for spec in _node_specs(args, scenario, problem):
             launcher.start(spec)
         published_replan = replan is None
+        replaced = 0  # the trajectory in force when the changed POIs were sent
         last_progress = 0.0
         while True:
             if stop.is_set():
@@ -414,14 +415,20 @@ def run(args: argparse.Namespace) -> int:
             data = recorder.data
             loops = _tracked_loops(data, recorder.now_ns())
             ids = sorted(data.trajectories)
-            if not published_replan and ids and loops.get(ids[0], 0) >= args.loops_before_replan:
+            current = ids[-1] if ids else None
+            if (not published_replan and current is not None
+                    and loops.get(current, 0) >= args.loops_before_replan):
                 recorder.publish_pois(replan, frame_id)
                 published_replan = True
-                print(f"[demo] {elapsed:5.0f} s: loop done; changed POI set "
-                      f"({len(replan.pois)} POIs) sent: replanning in flight", flush=True)
-            needed = len(problems)
-            done = (published_replan and len(ids) >= needed
-                    and loops.get(ids[-1], 0) >= args.loops_after_replan)
+                replaced = current
+                print(f"[demo] {elapsed:5.0f} s: {loops[current]} loop(s) of trajectory "
+                      f"{current} flown; changed POI set ({len(replan.pois)} POIs) sent: "
+                      "replanning in flight", flush=True)
+            if replan is None:
+                done = current is not None and loops.get(current, 0) >= args.loops_before_replan
+            else:
+                done = (published_replan and current is not None and current > replaced
+                        and loops.get(current, 0) >= args.loops_after_replan)
             if done:
                 print(f"[demo] {elapsed:5.0f} s: done", flush=True)
                 break

@@ -610,6 +610,15 @@ class PlannerNode(Node):
         settings = batch[-1].settings
         problem = Problem(current.pois, resolved.vehicle, resolved.sampling_rate)
         what = f"{len(problem.pois)} POIs from {current.origin}"
+        active = self._active
+        if (active is not None and all(r.source == "vehicle_limits" for r in batch)
+                and active.problem == problem):
+            # the vehicle's limits do not lower any limit in force: the plan stands
+            text = (f"trajectory {active.trajectory_id} stands: the vehicle's limits do not "
+                    f"change it ({resolved.summary()})")
+            self.get_logger().info(f"request {report.request_id}: {text}")
+            self._publish_status(PlannerStatus.STATE_OK, report, text, limits=resolved)
+            return
         notes = f"; {', '.join(resolved.notes)}" if resolved.notes else ""
         self.get_logger().info(
             f"request {report.request_id}: planning {what} with {resolved.summary()}{notes}"

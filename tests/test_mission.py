@@ -6,6 +6,7 @@ from the trajectories, and variances/means from a scalar Kalman filter written i
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -39,6 +40,10 @@ def flight():
                            measurement_noise=2.0)
     second = paper_scenario(4, seed=5, size=70.0, radius=6.0, vehicle=VEHICLE,
                             measurement_noise=2.0)
+    # a changed POI set: p0 and p1 survive (elsewhere), p2 and p3 leave, q2 and q3 join
+    second = dataclasses.replace(second, pois=tuple(
+        dataclasses.replace(poi, id=poi.id if k < 2 else f"q{k}")
+        for k, poi in enumerate(second.pois)))
     plan_a = plan(first, PlanOptions(workers=1))
     plan_b = plan(second, PlanOptions(workers=1))
     active = PrefixedTrajectory(loop=plan_a.trajectory)
@@ -130,6 +135,8 @@ def test_an_exact_flight_meets_both_plans(flight, tmp_path):
     assert report.tracking_rms < 1e-6
     assert report.switches[0].smooth
     assert report.nees is not None and report.nees.passed
+    # every POI contributes, also those that left or joined with the replan
+    assert report.nees.terms > 0.9 * sum(np.isfinite(v).sum() for v in record.truth.values()) - 40
     text = format_report(report, record)
     assert "met its plan" in text and "switch 1 -> 2" in text
     picture = tmp_path / "mission.png"

@@ -351,6 +351,21 @@ def test_vehicle_limits_cap_the_plan_and_are_reported(fresh, files):
     assert (own.v_max, own.a_max) == (16.0, 17.3)
 
 
+def test_vehicle_limits_above_the_plans_limits_do_not_replan(fresh, files):
+    from ftop_msgs.msg import VehicleLimits
+
+    _, path = files["six"]
+    _, client = fresh(f"problem_file:={path}")
+    first = client.latest_trajectory()
+    # every cap above the file's limits (16 m/s, 17.3 m/s^2): nothing changes, nothing replans
+    client.limits.publish(VehicleLimits(autopilot="ardupilot", v_max=30.0, a_max=40.0,
+                                        lean_angle_max=1.2, j_max=0.0))
+    status = client.status(lambda s: s.source == "vehicle_limits" and s.state == s.STATE_OK,
+                           PLAN_TIMEOUT, "the vehicle_limits request answered")
+    assert "stands" in status.message and status.trajectory_id == first.trajectory_id
+    assert client.latest_trajectory().trajectory_id == first.trajectory_id
+
+
 def test_use_sim_time_puts_every_stamp_on_the_simulated_clock(fresh, files):
     start = 1000.0  # s of sim time, far from wall time (~1.7e9 s)
     _, client = fresh(f"problem_file:={files['six'][1]}", "use_sim_time:=true",

@@ -26,12 +26,13 @@ from those records, independently of what the nodes say about themselves:
   the phase shifts of real tracking).
 - **Tracking.** Horizontal distance between the pose and the trajectory in force at the pose's
   time, while the tracker was tracking (not during take-off or the join).
-- **Switches.** At each replan, the largest step between consecutive setpoints within one second
-  of the switch, against what the faster of the two trajectories moves in one setpoint period:
-  a jump shows as a step far above it.
+- **Switches.** At each replan flown while tracking, the largest step between consecutive
+  setpoints within one second of the switch, against what the faster of the two trajectories
+  moves in one setpoint period: a jump shows as a step far above it.
 - **Estimation error vs variance (NEES).** ``(truth - mean)^2 / variance`` over the instants
-  after each POI's first observation, with the chi-square interval of
-  :func:`ftop_core.evaluation.consistency.nees_check` (errors of one POI are correlated in time).
+  after each POI's first measurement, with the scaled chi-square interval of
+  :func:`ftop_core.evaluation.consistency.nees_check` (errors of one POI are correlated in time;
+  POIs are independent, so their sums add).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
 from ..planning.transition import PrefixedTrajectory
 from .consistency import ChiSquareCheck, nees_check
@@ -310,6 +312,8 @@ def _switches(record: MissionRecord) -> list[SwitchReport]:
     times, points = record.setpoint_time, record.setpoint_position
     period = float(np.median(np.diff(times))) if times.size > 2 else math.nan
     for previous, plan in zip(record.plans, record.plans[1:], strict=False):
+        if not any(a <= plan.start <= b for a, b in record.tracking):
+            continue  # a switch before take-off (or after tracking ended) was not flown
         near = np.flatnonzero((times >= plan.start - 1.0) & (times <= plan.start + 1.0))
         if near.size < 2:
             out.append(SwitchReport(plan.start, previous.trajectory_id, plan.trajectory_id,
@@ -324,36 +328,51 @@ def _switches(record: MissionRecord) -> list[SwitchReport]:
     return out
 
 
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the runs of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
 def _nees(record: MissionRecord, confidence: float) -> ChiSquareCheck | None:
-    ids = [i for i in record.truth if i in record.mean and i in record.variance]
-    if not ids:
-        return None
-    columns = []
-    for poi_id in ids:
-        truth = np.asarray(record.truth[poi_id], dtype=float)
+    """NEES over every POI and instant after the POI's first measurement (see the module).
+
+    POIs are independent, so the statistic and the trace of its correlation matrix add over
+    them: each POI's runs of usable instants (a POI can leave and rejoin the set) are checked
+    on their own and the sums combined into one scaled chi-square.
+    """
+    statistic = trace = 0.0
+    terms = 0
+    for poi_id, truth in record.truth.items():
+        if poi_id not in record.mean or poi_id not in record.variance:
+            continue
+        truth = np.asarray(truth, dtype=float)
         mean = np.asarray(record.mean[poi_id], dtype=float)
         posterior = np.asarray(record.variance[poi_id], dtype=float)
-        prior = np.asarray(record.prior_variance[poi_id], dtype=float)
-        usable = np.isfinite(truth) & np.isfinite(mean) & np.isfinite(posterior) & (posterior > 0)
-        measured = usable & (posterior < prior * (1.0 - 1e-12))
-        if not np.any(measured):
-            continue
-        first = int(np.flatnonzero(measured)[0])
-        keep = np.zeros(truth.size, dtype=bool)
-        keep[first:] = usable[first:]
-        columns.append((truth, mean, posterior, prior, keep))
-    if not columns:
+        prior = np.asarray(record.prior_variance.get(poi_id, posterior), dtype=float)
+        usable = (np.isfinite(truth) & np.isfinite(mean) & np.isfinite(posterior)
+                  & np.isfinite(prior) & (posterior > 0))
+        for start, stop in _runs(usable):
+            measured = np.flatnonzero(posterior[start:stop] < prior[start:stop] * (1 - 1e-12))
+            if measured.size == 0:
+                continue
+            first = start + int(measured[0])
+            if stop - first < 2:
+                continue
+            rows = slice(first, stop)
+            contraction = np.where(posterior[rows] < prior[rows] * (1 - 1e-12),
+                                   posterior[rows] / prior[rows], 1.0)
+            part = nees_check(truth[rows, None], mean[rows, None], posterior[rows, None],
+                              contraction[:, None], confidence)
+            statistic += part.statistic
+            trace += part.scale * part.terms
+            terms += part.terms
+    if terms < 2:
         return None
-    # one column per POI over the instants where every kept POI is usable (a rectangle)
-    rows = np.logical_and.reduce([c[4] for c in columns])
-    if rows.sum() < 2:
-        return None
-    truth = np.column_stack([c[0][rows] for c in columns])
-    mean = np.column_stack([c[1][rows] for c in columns])
-    posterior = np.column_stack([c[2][rows] for c in columns])
-    prior = np.column_stack([c[3][rows] for c in columns])
-    contraction = np.where(posterior < prior * (1.0 - 1e-12), posterior / prior, 1.0)
-    return nees_check(truth, mean, posterior, contraction, confidence)
+    scale, dof = trace / terms, terms**2 / trace
+    alpha = 1.0 - confidence
+    return ChiSquareCheck(statistic, terms, dof, scale, scale * float(chi2.ppf(alpha / 2, dof)),
+                          scale * float(chi2.ppf(1 - alpha / 2, dof)), confidence)
 
 
 def mission_report(record: MissionRecord, criteria: MissionCriteria | None = None) -> MissionReport:
@@ -376,9 +395,9 @@ def mission_report(record: MissionRecord, criteria: MissionCriteria | None = Non
     failures = []
     if len(loops) < criteria.min_loops:
         failures.append(f"{len(loops)} complete loops flown, {criteria.min_loops} needed")
-    for plan in record.plans[1:]:
-        if not any(loop.trajectory_id == plan.trajectory_id for loop in loops):
-            failures.append(f"no complete loop of trajectory {plan.trajectory_id}")
+    for switch in switches:
+        if not any(loop.trajectory_id == switch.to_id for loop in loops):
+            failures.append(f"no complete loop of trajectory {switch.to_id} after the switch")
     for loop in loops:
         if loop.missed:
             failures.append(f"trajectory {loop.trajectory_id} loop {loop.index + 1}: "
