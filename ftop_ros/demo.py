@@ -71,10 +71,15 @@ def _share_dir() -> Path:
 
 
 def find_arducopter(explicit: str | None) -> Path | None:
-    """The ArduCopter SITL binary: the argument, $FTOP_ARDUCOPTER, PATH, ../shared/sitl."""
+    """The ArduCopter SITL binary.
+
+    In this order: the argument, ``$FTOP_ARDUCOPTER``, ``arducopter`` on PATH, then
+    ``../shared/sitl/arducopter`` next to the project's root (the working directory of
+    ``make demo``, or the source tree this module runs from).
+    """
     candidates = [explicit, os.environ.get("FTOP_ARDUCOPTER"), shutil.which("arducopter")]
-    repository = Path(__file__).resolve().parents[1]
-    candidates.append(str(repository.parent / "shared" / "sitl" / "arducopter"))
+    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+        candidates.append(str(root.parent / "shared" / "sitl" / "arducopter"))
     for candidate in candidates:
         if candidate and Path(candidate).is_file() and os.access(candidate, os.X_OK):
             return Path(candidate).resolve()
