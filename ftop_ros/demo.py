@@ -8,6 +8,8 @@ parameters under a full ROS install):
   ``--autopilot arducopter``, a real ArduCopter SITL (found in ``--arducopter PATH``,
   ``$FTOP_ARDUCOPTER``, ``arducopter`` on PATH or ``../shared/sitl/arducopter``), on loopback;
 - ``tracker_node`` with ``auto_start``: mode, arming, take-off, then the trajectory;
+
+every node with the parameters of ``config/demo.yaml`` (the launch file uses the same file);
 - ``planner_node``: plans the scenario (its ``problem_file``) and replans when the POIs change;
 - ``estimator_node`` and ``synthetic_field``: the per-POI Kalman filter fed by the measurements
   of a simulated phenomenon.
@@ -313,7 +315,22 @@ class _Stop(Exception):
     """SIGINT or SIGTERM arrived."""
 
 
-def _vehicle_spec(args: argparse.Namespace, problem: Problem, work: Path) -> ProcessSpec:
+def _config_dir() -> Path:
+    """config/ of the source tree next to this file, or of the installed share."""
+    return _share_dir().parent
+
+
+def _node_command(executable: str, node: str, params_file: Path,
+                  parameters: dict[str, object] | None = None) -> list[str]:
+    """A node's command line: the demo's parameter file, then per-run overrides.
+
+    The overrides come after the file, so that they win (rcl applies them in order).
+    """
+    return [_executable(executable), "--ros-args", "-r", f"__node:={node}",
+            "--params-file", str(params_file), *ros_args(parameters)[1:]]
+
+
+def _vehicle_spec(args: argparse.Namespace, params_file: Path, work: Path) -> ProcessSpec:
     if args.autopilot == "arducopter":
         binary = find_arducopter(args.arducopter)
         assert binary is not None  # checked by main
@@ -326,30 +343,24 @@ def _vehicle_spec(args: argparse.Namespace, problem: Problem, work: Path) -> Pro
         if defaults.is_file():
             command[1:1] = ["--defaults", str(defaults)]
         return ProcessSpec("arducopter", command, cwd=str(scratch), stop_timeout=5.0)
-    return ProcessSpec("sitl_vehicle", [_executable("sitl_vehicle"), *ros_args({
-        "flavour": "ardupilot",
-        "mavlink_urls": [f"udpout:127.0.0.1:{MAVLINK_PORT}"],
-    })], stop_timeout=5.0)
+    return ProcessSpec("sitl_vehicle",
+                       _node_command("sitl_vehicle", "sitl_vehicle", params_file),
+                       stop_timeout=5.0)
 
 
 def _node_specs(
-    args: argparse.Namespace, problem_file: Path, problem: Problem
+    args: argparse.Namespace, problem_file: Path, params_file: Path
 ) -> list[ProcessSpec]:
-    altitude = float(problem.vehicle.altitude)
+    problem = {"problem_file": str(problem_file)}
     return [
-        ProcessSpec("tracker", [_executable("tracker_node"), *ros_args({
-            "mavlink_url": f"udpin:127.0.0.1:{MAVLINK_PORT}", "auto_start": True,
-            "takeoff_altitude": altitude, "on_exit": "hold",
-        })], stop_timeout=20.0),
-        ProcessSpec("planner", [_executable("planner_node"), *ros_args({
-            "problem_file": str(problem_file), "planning_budget_s": 2.0,
-        })]),
-        ProcessSpec("estimator", [_executable("estimator_node"), *ros_args({
-            "problem_file": str(problem_file),
-        })]),
-        ProcessSpec("field", [_executable("synthetic_field"), *ros_args({
-            "problem_file": str(problem_file), "seed": int(args.seed),
-        })]),
+        ProcessSpec("tracker", _node_command("tracker_node", "tracker_node", params_file),
+                    stop_timeout=20.0),
+        ProcessSpec("planner", _node_command("planner_node", "planner_node", params_file,
+                                             problem)),
+        ProcessSpec("estimator", _node_command("estimator_node", "estimator_node",
+                                               params_file, problem)),
+        ProcessSpec("field", _node_command("synthetic_field", "synthetic_field", params_file,
+                                           {**problem, "seed": int(args.seed)})),
     ]
 
 
@@ -402,8 +413,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         print(f"[demo] {len(problem.pois)} POIs from {scenario}; vehicle: {args.autopilot}; "
               f"logs in {log}", flush=True)
-        launcher.start(_vehicle_spec(args, problem, output))
-        for spec in _node_specs(args, scenario, problem):
+        params_file = Path(args.params_file)
+        launcher.start(_vehicle_spec(args, params_file, output))
+        for spec in _node_specs(args, scenario, params_file):
             launcher.start(spec)
         published_replan = replan is None
         replaced = 0  # the trajectory in force when the changed POIs were sent
@@ -494,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="complete loops of the first trajectory before the replan")
     parser.add_argument("--loops-after-replan", type=int, default=1,
                         help="complete loops of the new trajectory before the end")
+    parser.add_argument("--params-file", default=str(_config_dir() / "demo.yaml"),
+                        help="ROS parameter file of the nodes (default: config/demo.yaml)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the synthetic field")
     parser.add_argument("--output", default="demo-output", help="directory for the report")
     parser.add_argument("--timeout", type=float, default=300.0, help="give up after, s")

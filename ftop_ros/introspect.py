@@ -4,8 +4,9 @@ Each node is started as a real process (its console script) and asked over ROS w
 its parameters (``describe_parameters`` and ``get_parameters``: type, default, range,
 description, read-only), its publishers and subscriptions (graph introspection: topic, type,
 and the reliability / durability it offers or asks for) and its services. The tables in
-``docs/interfaces.md`` are generated from that (``python -m ftop_ros.introspect --write``), and
-a test regenerates them and compares, so documentation and code cannot drift apart.
+``docs/interfaces.md`` and the summary table of the README are generated from that (``python -m
+ftop_ros.introspect --write``), and a test regenerates them and compares, so documentation and
+code cannot drift apart.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["NodeInterface", "NODES", "introspect_node", "markdown", "main"]
+__all__ = ["NodeInterface", "NODES", "introspect_node", "markdown", "summary_table", "main"]
 
 #: ROS infrastructure every node has; left out of the tables.
 _STANDARD_TOPICS = {"/rosout", "/parameter_events"}
@@ -29,6 +30,9 @@ _STANDARD_SERVICE_SUFFIXES = (
     "/set_parameters", "/set_parameters_atomically", "/get_type_description",
 )
 _STANDARD_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+#: Nodes are started in this namespace, so that relative names (shown without it) and absolute
+#: ones (shown with their leading slash) can be told apart.
+NAMESPACE = "/ftop_introspected"
 
 
 @dataclass(frozen=True)
@@ -44,7 +48,20 @@ class NodeSpec:
 #: The nodes of ftop_ros, in data-flow order. Arguments only where a node needs one to start.
 NODES: tuple[NodeSpec, ...] = (
     NodeSpec("planner_node", "planner_node", (),
-             "plans the monitoring trajectory from POIs and limits; replans on change"),
+             "Plans the monitoring trajectory from the POIs and the limits; replans when they "
+             "change."),
+    NodeSpec("tracker_node", "tracker_node", (),
+             "Flies the trajectory over MAVLink (ArduPilot GUIDED, PX4 OFFBOARD) and publishes "
+             "the vehicle's state."),
+    NodeSpec("estimator_node", "estimator_node", (),
+             "The per-POI Kalman filter, kept current from the vehicle's pose and the "
+             "measurements."),
+    NodeSpec("synthetic_field", "synthetic_field", (),
+             "A simulated phenomenon: noisy measurements at the sample instants in a region, "
+             "and its truth."),
+    NodeSpec("sitl_vehicle", "sitl_vehicle", (),
+             "ftop's simulated MAVLink vehicle (a stand-in for an ArduCopter or PX4 SITL), "
+             "publishing its true pose."),
 )
 
 
@@ -118,17 +135,23 @@ def _qos_text(info: Any) -> str:
     return f"{reliability}, {durability}"
 
 
+def _shown(name: str) -> str:
+    """A relative name without the introspection namespace; an absolute one as it is."""
+    prefix = NAMESPACE + "/"
+    return name[len(prefix):] if name.startswith(prefix) else name
+
+
 def _endpoint_rows(node: Any, pairs: Sequence[tuple[str, list[str]]], target: str,
                    publishers: bool) -> list[dict[str, str]]:
     rows = []
-    for topic, types in sorted(pairs):
+    for topic, types in sorted(pairs, key=lambda pair: _shown(pair[0])):
         if topic in _STANDARD_TOPICS:
             continue
         infos = (node.get_publishers_info_by_topic(topic) if publishers
                  else node.get_subscriptions_info_by_topic(topic))
-        mine = [i for i in infos if i.node_name == target]
+        mine = [i for i in infos if i.node_name == target and i.node_namespace == NAMESPACE]
         rows.append({
-            "topic": topic.lstrip("/"),
+            "topic": _shown(topic),
             "type": ", ".join(t.replace("/msg/", "/") for t in types),
             "qos": _qos_text(mine[0]) if mine else "",
         })
@@ -143,7 +166,8 @@ def introspect_node(spec: NodeSpec, environment: dict[str, str] | None = None,
 
     executable = spec.executable
     local = Path(sys.executable).parent / executable
-    command = [str(local) if local.exists() else executable, *spec.arguments]
+    command = [str(local) if local.exists() else executable, *spec.arguments,
+               "--ros-args", "-r", f"__ns:={NAMESPACE}"]
     process = subprocess.Popen(command, env=environment, stdin=subprocess.DEVNULL,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = rclpy.Context()
@@ -153,22 +177,22 @@ def introspect_node(spec: NodeSpec, environment: dict[str, str] | None = None,
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         deadline = time.monotonic() + timeout
-        while spec.name not in node.get_node_names():
+        while (spec.name, NAMESPACE) not in node.get_node_names_and_namespaces():
             if process.poll() is not None:
                 raise RuntimeError(f"{executable} exited with {process.returncode}")
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{executable}: node {spec.name} did not appear")
             executor.spin_once(timeout_sec=0.1)
         interface = NodeInterface(spec.name, spec.summary)
-        interface.parameters = _parameter_rows(node, spec.name, executor)
+        interface.parameters = _parameter_rows(node, f"{NAMESPACE}/{spec.name}", executor)
         # endpoints appear one by one after discovery: wait until two reads agree
         previous = None
         while True:
             executor.spin_once(timeout_sec=0.5)
             current = (
-                node.get_publisher_names_and_types_by_node(spec.name, "/"),
-                node.get_subscriber_names_and_types_by_node(spec.name, "/"),
-                node.get_service_names_and_types_by_node(spec.name, "/"),
+                node.get_publisher_names_and_types_by_node(spec.name, NAMESPACE),
+                node.get_subscriber_names_and_types_by_node(spec.name, NAMESPACE),
+                node.get_service_names_and_types_by_node(spec.name, NAMESPACE),
             )
             if current == previous or time.monotonic() > deadline:
                 break
@@ -177,8 +201,8 @@ def introspect_node(spec: NodeSpec, environment: dict[str, str] | None = None,
         interface.publishers = _endpoint_rows(node, publishers, spec.name, True)
         interface.subscriptions = _endpoint_rows(node, subscriptions, spec.name, False)
         interface.services = [
-            {"service": name.lstrip("/"), "type": ", ".join(t.replace("/srv/", "/") for t in types)}
-            for name, types in sorted(services)
+            {"service": _shown(name), "type": ", ".join(t.replace("/srv/", "/") for t in types)}
+            for name, types in sorted(services, key=lambda pair: _shown(pair[0]))
             if not name.endswith(_STANDARD_SERVICE_SUFFIXES)
         ]
         node.destroy_node()
@@ -213,9 +237,11 @@ def markdown(interfaces: Sequence[NodeInterface]) -> str:
         "# Node interfaces (generated)",
         "",
         "Generated from the running nodes by `python -m ftop_ros.introspect --write`; a test",
-        "regenerates it and fails if it differs. Topic and service names are relative (a",
-        "namespace per vehicle prefixes them). QoS is what each node offers (publishers) or",
-        "asks for (subscriptions).",
+        "(`tests/test_interfaces_doc.py`) regenerates it and fails if it differs. Names without a",
+        "leading slash are relative (a namespace per vehicle prefixes them); `/diagnostics` is",
+        "absolute, as is the ROS convention. QoS is what each node offers (publishers) or asks",
+        "for (subscriptions); depth is not visible from outside a node and is in each node's",
+        "module docstring.",
         "",
     ]
     for node in interfaces:
@@ -241,20 +267,46 @@ def markdown(interfaces: Sequence[NodeInterface]) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def summary_table(interfaces: Sequence[NodeInterface]) -> str:
+    """One row per node: what it subscribes to and publishes (types), its services."""
+
+    def listing(rows: Sequence[dict[str, str]], key: str) -> str:
+        return "<br>".join(f"`{r[key]}` ({r['type']})" for r in rows) or "-"
+
+    lines = ["| node | subscribes | publishes | services |", "| --- | --- | --- | --- |"]
+    for node in interfaces:
+        lines.append(f"| `{node.name}` | {listing(node.subscriptions, 'topic')} | "
+                     f"{listing(node.publishers, 'topic')} | {listing(node.services, 'service')} |")
+    return "\n".join(lines) + "\n"
+
+
 DOC_PATH = Path("docs") / "interfaces.md"
+README_PATH = Path("README.md")
+README_BEGIN = "<!-- interfaces:begin (generated: python -m ftop_ros.introspect --write) -->"
+README_END = "<!-- interfaces:end -->"
+
+
+def with_summary(readme: str, table: str) -> str:
+    """``readme`` with the text between the interface markers replaced by ``table``."""
+    start, end = readme.index(README_BEGIN) + len(README_BEGIN), readme.index(README_END)
+    return readme[:start] + "\n" + table + readme[end:]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ftop_ros.introspect [--write [PATH]]``: print or write the tables."""
+    """``python -m ftop_ros.introspect [--write]``: print, or write the docs and README table."""
     parser = argparse.ArgumentParser(prog="python -m ftop_ros.introspect",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--write", nargs="?", const=str(DOC_PATH), default=None,
-                        help=f"write the Markdown to this file (default {DOC_PATH})")
+    parser.add_argument("--write", action="store_true",
+                        help=f"write {DOC_PATH} and the table of {README_PATH} (run from the "
+                             "repository root)")
     args = parser.parse_args(argv)
-    text = markdown([introspect_node(spec, dict(os.environ)) for spec in NODES])
+    interfaces = [introspect_node(spec, dict(os.environ)) for spec in NODES]
+    text = markdown(interfaces)
     if args.write:
-        Path(args.write).write_text(text, encoding="utf-8")
-        print(f"wrote {args.write}", file=sys.stderr)
+        DOC_PATH.write_text(text, encoding="utf-8")
+        README_PATH.write_text(with_summary(README_PATH.read_text(encoding="utf-8"),
+                                            summary_table(interfaces)), encoding="utf-8")
+        print(f"wrote {DOC_PATH} and the table in {README_PATH}", file=sys.stderr)
     else:
         sys.stdout.write(text)
     return 0
