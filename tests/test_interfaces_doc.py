@@ -97,8 +97,9 @@ def test_launch_files_start_installed_nodes_with_declared_parameters(path, inter
         assert executable in scripts, f"{path.name}: {executable} is not a console script"
         unknown = keys - declared(interfaces, executable)
         assert not unknown, f"{path.name}: {executable} has no parameters {sorted(unknown)}"
-    for name in re.findall(r'"config", "([a-z_.]+)"', path.read_text()):
-        assert (REPOSITORY / "config" / name).is_file(), f"{path.name}: config/{name} missing"
+    for parts in re.findall(r'"config", ((?:"[a-z_.]+"(?:, )?)+)\)', path.read_text()):
+        relative = Path("config", *re.findall(r'"([a-z_.]+)"', parts))
+        assert (REPOSITORY / relative).exists(), f"{path.name}: {relative} missing"
 
 
 def parameter_files() -> list[Path]:
