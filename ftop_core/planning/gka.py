@@ -27,6 +27,7 @@ peak over all ``d >= d0``, by bisection on the target with :func:`improvement_ex
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,8 @@ __all__ = [
 ]
 
 _SAMPLE_TOLERANCE = 1e-9
+#: "no limit" for :attr:`GkaInput.max_observations` (keeps every count sum within int64)
+UNLIMITED = 2**50
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,8 @@ class GkaInput:
         sampling_rate: f_s, Hz (> 0).
         travel_time: fixed part of the loop (travel between regions), s (>= 0).
         min_dwell: (N,) shortest feasible dwell of each region, s (>= 0); zeros if unknown.
+        max_observations: (N,) most observations a region can take per loop (its longest
+            feasible dwell times f_s); empty (the default) means no limit.
     """
 
     process_noise: np.ndarray
@@ -64,6 +69,7 @@ class GkaInput:
     sampling_rate: float
     travel_time: float
     min_dwell: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    max_observations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __post_init__(self) -> None:
         w = np.asarray(self.process_noise, dtype=float).reshape(-1)
@@ -88,6 +94,18 @@ class GkaInput:
         travel = float(self.travel_time)
         if not (math.isfinite(travel) and travel >= 0):
             raise ValueError(f"travel time must be finite and >= 0 s, got {self.travel_time}")
+        most = np.asarray(self.max_observations).reshape(-1)
+        if most.size == 0:
+            most = np.full(count, UNLIMITED, dtype=np.int64)
+        if most.size != count:
+            raise ValueError(f"max_observations has {most.size} entries for {count} POIs")
+        most = np.minimum(np.asarray(most, dtype=float), float(UNLIMITED))
+        if not np.all(np.isfinite(most)) or np.any(most < 1):
+            raise ValueError("max_observations must be >= 1 for every POI")
+        most = most.astype(np.int64)
+        if np.any(most < np.maximum(1, np.floor(dwell * rate + _SAMPLE_TOLERANCE))):
+            raise ValueError("max_observations must not be below the observations of min_dwell")
+        object.__setattr__(self, "max_observations", most)
         object.__setattr__(self, "process_noise", w)
         object.__setattr__(self, "measurement_noise", v)
         object.__setattr__(self, "min_dwell", dwell)
@@ -170,25 +188,94 @@ def _prop2_saturated(
     return peaks - next_peaks < data.process_noise / data.sampling_rate
 
 
-def improvement_exists(
-    data: GkaInput, lower: np.ndarray, target: float, chunk: int = 64
-) -> np.ndarray | None:
-    """An observation vector ``d >= lower`` whose maximum peak is below ``target``, or None.
+_IMPOSSIBLE = np.iinfo(np.int64).max // 4  # "no d_j reaches the target at this loop"
+_SCAN = 64  # loops evaluated one by one when an interval is this short
 
-    Exact (no heuristics). For a loop of K' samples the peak of POI j is increasing in K' and
-    decreasing in d_j, and it is above ``p_inf_j + (K' - d_j + 1) w_j / f_s`` (``p_inf`` the
-    posterior of an always-observed POI). So POI j can only be below ``target`` with a gap
-    ``K' - d_j <= m_j``, and a loop of K' samples costs at least
-    ``h(K') = travel f_s + sum_j max(base_j, K' - m_j)`` (``base_j`` its dwell or ``lower_j``).
-    ``h(K') - K'`` is convex and piecewise linear, so the loops that can fit form one interval,
-    found exactly. For each K' of that interval, the smallest d_j with peak below ``target`` is
-    found by bisection (only for POIs whose ``base_j`` is not already enough), and the loop it
-    needs is compared with K'. If it fits, the vector is returned (its own loop is no longer,
-    so its peaks are no higher); if it fits for no K', no vector can.
+
+class _Needs:
+    """Smallest observations per POI that keep its peak below ``target``, per loop length K'.
+
+    ``need(K')_j = min {d : lower_j <= d <= min(K', d_max_j), peak_j(K', d) < target}``
+    (``_IMPOSSIBLE`` if none). The peak of POI j is increasing in K' and decreasing in d_j, so
+    ``need`` is nondecreasing in K'; with the gap ``K' - d`` fixed, one more observation only
+    lowers the peak, so ``K' - need(K')`` (the gap POI j tolerates) is nondecreasing too.
+    """
+
+    def __init__(self, data: GkaInput, lower: np.ndarray, target: float,
+                 max_gap: np.ndarray) -> None:
+        self.w, self.v, self.rate = data.process_noise, data.measurement_noise, data.sampling_rate
+        self.q = self.w / self.rate
+        self.lower = np.maximum(lower, 1)
+        self.upper = data.max_observations
+        self.target = target
+        self.max_gap = max_gap
+        self.travel = data.travel_time * self.rate
+        self.dwell = data.min_dwell * self.rate
+
+    def _below(self, d: np.ndarray, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+        d = np.minimum(np.maximum(d, 1), k)
+        block = observation_block(self.w[j], self.v[j], self.rate, d)
+        return block.then_predict((k - d + 1) * self.q[j]).fixed_point() < self.target
+
+    def __call__(self, loops: np.ndarray) -> np.ndarray:
+        """(len(loops), N) smallest observation vectors (``_IMPOSSIBLE`` where none)."""
+        k = np.asarray(loops, dtype=np.int64)[:, None]
+        top = np.minimum(k, self.upper[None, :])
+        need = np.minimum(np.broadcast_to(self.lower[None, :], top.shape), top)
+        all_j = np.arange(self.w.size)[None, :]
+        enough = self._below(need, k, all_j) & (self.lower[None, :] <= top)
+        rows, cols = np.nonzero(~enough)
+        best = need.copy()
+        if rows.size:
+            k_a = k[rows, 0]
+            high = top[rows, cols]
+            low = np.minimum(np.maximum(need[rows, cols], k_a - self.max_gap[cols]), high)
+            ok_high = self._below(high, k_a, cols) & (self.lower[cols] <= high)
+            ok_low = self._below(low, k_a, cols) & (self.lower[cols] <= low)
+            while True:
+                open_ = (high - low > 1) & ~ok_low
+                if not np.any(open_):
+                    break
+                middle = (low + high) // 2
+                ok = self._below(middle, k_a, cols)
+                high = np.where(open_ & ok, middle, high)
+                low = np.where(open_ & ~ok, middle, low)
+            found = np.where(ok_low, low, high)
+            best[rows, cols] = np.where(ok_high | ok_low, found, _IMPOSSIBLE)
+        return best
+
+    def cost(self, best: np.ndarray) -> np.ndarray:
+        """Loop length in samples (before rounding up) that the vectors ``best`` need."""
+        cost = self.travel + np.maximum(self.dwell[None, :], best).sum(axis=1)
+        return np.where(np.any(best >= _IMPOSSIBLE, axis=1), np.inf, cost)
+
+
+def improvement_exists(
+    data: GkaInput, lower: np.ndarray, target: float, chunk: int = _SCAN,
+    progress: Callable[[], None] | None = None,
+) -> np.ndarray | None:
+    """An observation vector ``lower <= d <= max_observations`` with every peak below ``target``.
+
+    Returns such a vector or None. Exact (no heuristics). For a loop of K' samples the peak of
+    POI j is increasing in K' and decreasing in d_j, and it is above
+    ``p_inf_j + (K' - d_j + 1) w_j / f_s`` (``p_inf`` the posterior of an always-observed POI).
+    So POI j can only be below ``target`` with a gap ``K' - d_j <= m_j``, and a loop of K'
+    samples costs at least ``h(K') = travel f_s + sum_j max(base_j, K' - m_j)`` (``base_j`` its
+    dwell or ``lower_j``). ``h(K') - K'`` is convex and piecewise linear, so the loops that can
+    fit form one interval, found exactly (bounded by ``max_observations`` too). A loop K' fits
+    when the smallest d_j with peak below ``target`` (:class:`_Needs`, by bisection) add up to at
+    most K'; then that vector is returned (its own loop is no longer, so its peaks are no
+    higher). Short intervals are scanned loop by loop; long ones (noisy sensors tolerate long
+    gaps) by branch and bound: on ``[K1, K2]``, ``need_j(K') >= need_j(K1)`` and
+    ``need_j(K') >= K' - (K2 - need_j(K2))`` (the tolerated gap is nondecreasing), a convex
+    lower bound of ``cost(K') - K'`` whose minimum is exact to evaluate; intervals where it is
+    positive cannot fit. ``progress`` (no arguments) is called between steps (it may raise).
     """
     w, v, rate = data.process_noise, data.measurement_noise, data.sampling_rate
     q = w / rate
     lower = np.asarray(lower, dtype=np.int64)
+    if np.any(lower > data.max_observations):
+        return None
     p_inf = stationary_posterior(w, v, rate)
     slack = (target - p_inf) / q - 1.0  # largest gap m with p_inf + (m + 1) q < target
     if np.any(slack <= 0):
@@ -204,9 +291,13 @@ def improvement_exists(
     def excess(k: int) -> float:  # h(K') - K'
         return travel + float(np.maximum(base, k - max_gap).sum()) - k
 
+    # no POI can take more than max_observations, nor a gap above max_gap
+    k_top = int(min(np.min(data.max_observations + max_gap), 2**62))
     bend = np.sort(base + max_gap)  # h has slope -1 before bend[0], 0 up to bend[1], then > 0
     flat_start = max(k_low, math.floor(bend[0]))
     flat_end = max(flat_start, math.ceil(bend[1]) if bend.size > 1 else flat_start)
+    flat_end = min(flat_end, max(k_top, k_low))
+    flat_start = min(flat_start, flat_end)
     if min(excess(k_low), excess(flat_start), excess(flat_end)) > 1e-9:
         return None
     # first fitting K' (h - K' nonincreasing up to flat_end)
@@ -221,47 +312,70 @@ def improvement_exists(
     # last fitting K' (h - K' nondecreasing after flat_end, slope >= 1)
     lo = flat_end if excess(flat_end) <= 1e-9 else first
     hi = lo + 1
-    while excess(hi) <= 1e-9:
+    while hi <= k_top and excess(hi) <= 1e-9:
         hi = lo + 2 * (hi - lo)
+    hi = min(hi, k_top + 1)
     while hi - lo > 1:
         mid = (lo + hi) // 2
         lo, hi = (mid, hi) if excess(mid) <= 1e-9 else (lo, mid)
-    last = lo
+    last = min(lo, k_top)
+    if last < first:
+        return None
+    needs = _Needs(data, lower, target, max_gap)
+    tolerance = 1.0 + _SAMPLE_TOLERANCE
 
-    def below(d: np.ndarray, k: np.ndarray, j: np.ndarray) -> np.ndarray:
-        d = np.minimum(np.maximum(d, 1), k)
-        block = observation_block(w[j], v[j], rate, d)
-        return block.then_predict((k - d + 1) * q[j]).fixed_point() < target
+    def fitting(loops: np.ndarray) -> np.ndarray | None:
+        best = needs(loops)
+        fits = needs.cost(best) <= loops * tolerance
+        return best[int(np.argmax(fits))].copy() if np.any(fits) else None
 
-    all_j = np.arange(w.size)
-    for start in range(first, last + 1, chunk):
-        k = np.arange(start, min(last, start + chunk - 1) + 1, dtype=np.int64)[:, None]
-        need = np.minimum(np.maximum(lower[None, :], 1), k)
-        enough = below(need, k, all_j[None, :])
-        rows, cols = np.nonzero(~enough)
-        best = need.copy()
-        if rows.size:
-            k_a = k[rows, 0]
-            low = np.maximum(need[rows, cols], k_a - max_gap[cols])
-            high = k_a.copy()
-            ok_high = below(high, k_a, cols)
-            ok_low = below(low, k_a, cols)
-            while True:
-                open_ = (high - low > 1) & ~ok_low
-                if not np.any(open_):
-                    break
-                middle = (low + high) // 2
-                ok = below(middle, k_a, cols)
-                high = np.where(open_ & ok, middle, high)
-                low = np.where(open_ & ~ok, middle, low)
-            found = np.where(ok_low, low, high)
-            # a POI that cannot get below target even when always observed: row impossible
-            found = np.where(ok_high | ok_low, found, np.iinfo(np.int64).max // 4)
-            best[rows, cols] = found
-        cost = travel + np.maximum(dwell[None, :], best).sum(axis=1)
-        fits = cost <= k[:, 0] * (1.0 + _SAMPLE_TOLERANCE)
-        if np.any(fits):
-            return best[int(np.argmax(fits))].copy()
+    if last - first < 4 * chunk:
+        for start in range(first, last + 1, chunk):
+            if progress is not None:
+                progress()
+            found = fitting(np.arange(start, min(last, start + chunk - 1) + 1, dtype=np.int64))
+            if found is not None:
+                return found
+        return None
+
+    # branch and bound over [first, last] (see the docstring)
+    ends = needs(np.array([first, last], dtype=np.int64))
+    for row, k in zip(ends, (first, last), strict=True):
+        if needs.cost(row[None, :])[0] <= k * tolerance:
+            return row.copy()
+    stack = [(first, last, ends[0], ends[1])]
+    while stack:
+        if progress is not None:
+            progress()
+        k1, k2, need1, need2 = stack.pop()
+        if np.any(need1 >= _IMPOSSIBLE):
+            continue  # need is nondecreasing in K': impossible at K1, impossible above
+        floor1 = need1
+        if np.any(need2 >= _IMPOSSIBLE):
+            gap2 = np.where(need2 >= _IMPOSSIBLE, max_gap, k2 - need2)
+        else:
+            gap2 = k2 - need2
+        const = np.maximum(dwell, np.maximum(base, floor1))
+        breaks = const + gap2
+        if breaks.size > 1:
+            second = np.partition(breaks, 1)[:2]
+            k_star = min(max(float(second[0]), k1), k2)
+        else:
+            k_star = min(max(float(breaks[0]), k1), k2)
+        bound = travel + float(np.maximum(const, k_star - gap2).sum()) - k_star
+        if bound > 1e-9 * max(1.0, k_star):
+            continue
+        if k2 - k1 <= chunk:
+            found = fitting(np.arange(k1 + 1, k2, dtype=np.int64))
+            if found is not None:
+                return found
+            continue
+        middle = (k1 + k2) // 2
+        need_mid = needs(np.array([middle], dtype=np.int64))[0]
+        if needs.cost(need_mid[None, :])[0] <= middle * tolerance:
+            return need_mid.copy()
+        stack.append((middle, k2, need_mid, need2))
+        stack.append((k1, middle, need1, need_mid))  # lower half first
     return None
 
 
@@ -270,8 +384,12 @@ def greedy_knockdown(
     initial: np.ndarray | None = None,
     stopping: str = "certified",
     max_iterations: int | None = None,
+    progress: Callable[[], None] | None = None,
 ) -> GkaResult:
     """Greedy Knockdown Algorithm (Alg. 1) with a sound stopping rule.
+
+    The worst POI gets the next observation unless it is at its ``max_observations``: then
+    nothing reachable can lower the maximum and the run stops (certified).
 
     Args:
         data: noise parameters, sampling rate, travel time and minimum dwells.
@@ -280,6 +398,7 @@ def greedy_knockdown(
         stopping: "certified" (exact: stop when nothing reachable can beat the best) or
             "prop2" (the paper's Eq. 23 rule) or "none" (run to the cap; for tests).
         max_iterations: safety cap; default ``50 N + 1000``. Hitting it sets ``cap_hit``.
+        progress: called (no arguments) every few iterations; it may raise to stop the run.
     """
     if stopping not in ("certified", "prop2", "none"):
         raise ValueError(f"stopping must be 'certified', 'prop2' or 'none', got {stopping!r}")
@@ -290,6 +409,7 @@ def greedy_knockdown(
     d = free_observations(data)
     if initial is not None:
         d = np.maximum(d, np.asarray(initial, dtype=np.int64))
+    d = np.minimum(d, data.max_observations)
     start = observation_block(w, v, rate, d)
     # per-POI block maps, updated in place for the POI that gets an observation
     block = Moebius(*(np.array(x, dtype=float) for x in (start.a, start.b, start.c, start.e)))
@@ -318,14 +438,20 @@ def greedy_knockdown(
                 stopped_by = "prop2"
                 break
         elif stopping == "certified" and since_best >= check_after:
-            if improvement_exists(data, d, best_max * (1.0 - 1e-12)) is None:
+            if improvement_exists(data, d, best_max * (1.0 - 1e-12),
+                                  progress=progress) is None:
                 stopped_by = "certified"
                 break
             check_after *= 2
         if iteration >= cap:
             cap_hit = True
             break
+        if progress is not None and iteration % 64 == 63:
+            progress()
         target = int(np.argmax(peaks))
+        if d[target] >= data.max_observations[target]:
+            stopped_by = "certified"  # the worst POI cannot take more: nothing can beat it
+            break
         d[target] += 1
         history_increment.append(target)
         new = observation_block(w[target], v[target], rate, d[target])
@@ -347,15 +473,19 @@ def greedy_knockdown(
 
 
 def optimal_observations(
-    data: GkaInput, relative_tolerance: float = 1e-12, start: GkaResult | None = None
+    data: GkaInput, relative_tolerance: float = 1e-12, start: GkaResult | None = None,
+    progress: Callable[[], None] | None = None,
 ) -> GkaResult:
-    """Exact minimiser of the maximum peak over all observation vectors d >= d0.
+    """Exact minimiser of the maximum peak over all observation vectors d0 <= d <= d_max.
 
-    Bisection on the target value with :func:`improvement_exists`, starting from the greedy
-    result (an upper bound). The returned vector's maximum is within ``relative_tolerance`` of
-    the true minimum. ``history_*`` are those of the greedy start.
+    Starting from the greedy result (an upper bound ``high``): first the certificate that
+    nothing is below ``high (1 - relative_tolerance)`` (usually the greedy is optimal and this
+    one call ends it), otherwise bisection on the target with :func:`improvement_exists`
+    between ``high`` and the lower bound ``max_j p_inf_j + w_j / f_s``. The returned vector's
+    maximum is within ``relative_tolerance`` of the true minimum. ``history_*`` are those of
+    the greedy start. ``progress`` (no arguments) is called between steps; it may raise.
     """
-    greedy = start if start is not None else greedy_knockdown(data)
+    greedy = start if start is not None else greedy_knockdown(data, progress=progress)
     best_d, best_max = greedy.observations, greedy.max_variance
     lower = free_observations(data)
     # no vector has a peak below p_inf + w/f_s for every POI
@@ -364,15 +494,18 @@ def optimal_observations(
                                     data.sampling_rate) + data.process_noise / data.sampling_rate)
     )
     high = best_max
+    middle = high * (1.0 - relative_tolerance)  # the certificate first
     while high - low > relative_tolerance * high:
-        middle = 0.5 * (low + high)
-        found = improvement_exists(data, lower, middle)
+        if progress is not None:
+            progress()
+        found = improvement_exists(data, lower, middle, progress=progress)
         if found is None:
             low = middle
         else:
             k, peaks = peak_variances(data, found)
             best_d, best_max = found, float(peaks.max())
             high = best_max
+        middle = 0.5 * (low + high)
     k, peaks = peak_variances(data, best_d)
     return GkaResult(
         observations=np.asarray(best_d, dtype=np.int64),

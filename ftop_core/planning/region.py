@@ -291,13 +291,21 @@ class _Builder:
             self.b_head.append(0.0)
         self.n_rows += 2
 
-    def head_row(self) -> None:
-        self.b_head.append(1.0)
+    def head_row(self, scale_col: int | None = None) -> None:
+        """Cone head ``1`` (``b = 1``), or the variable ``scale_col`` (the margin problem)."""
+        if scale_col is None:
+            self.b_head.append(1.0)
+        else:
+            self.rows.append(self.n_rows)
+            self.cols.append(scale_col)
+            self.vals.append(-1.0)
+            self.tags.append(_TAG_CONST)
+            self.b_head.append(0.0)
         self.n_rows += 1
 
 
 @lru_cache(maxsize=256)
-def _template(m: int, has_jerk: bool) -> _Template:
+def _template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
     if m < 4:
         raise ValueError(f"need at least 4 knot intervals, got {m}")
     fixed_index = {0: 0, 1: 1, 2: 2, m: 3, m + 1: 4, m + 2: 5}
@@ -344,8 +352,11 @@ def _template(m: int, has_jerk: bool) -> _Template:
     cones.append(("zero", 2 * n_eq_points))
 
     # Cones |y| <= 1 written as s = (1, y) = b - A x, i.e. A = -(dy/dx), b = (1, y_fixed).
-    def cone(terms: list[tuple[int, float]], fixed: list[tuple[int, float]]) -> None:
-        bld.head_row()
+    scale_col = 2 * n_points if margin else None
+
+    def cone(terms: list[tuple[int, float]], fixed: list[tuple[int, float]],
+             scaled: bool = False) -> None:
+        bld.head_row(scale_col if scaled else None)
         bld.point_row([(c, -v, _TAG_CONST) for c, v in terms], fixed)
         cones.append(("soc", 3))
 
@@ -379,12 +390,12 @@ def _template(m: int, has_jerk: bool) -> _Template:
         else:
             cone([(o_v + k, 1.0)], [])
     for k in range(1, m):  # A_0 = A_M = 0 by the boundary conditions
-        cone([(o_a + k, 1.0)], [])
+        cone([(o_a + k, 1.0)], [], scaled=True)
     if has_jerk:
         for k in range(n_j):
-            cone([(o_j + k, 1.0)], [])
+            cone([(o_j + k, 1.0)], [], scaled=True)
 
-    n_var = 2 * n_points
+    n_var = 2 * n_points + (1 if margin else 0)
     nnz = len(bld.vals)
     coo = sp.coo_matrix(
         (np.arange(1, nnz + 1, dtype=float), (bld.rows, bld.cols)), shape=(bld.n_rows, n_var)
@@ -400,9 +411,13 @@ def _template(m: int, has_jerk: bool) -> _Template:
 
     jerk_cols = 2 * o_j + np.arange(2 * n_j)
     p_diag = np.zeros(n_var)
-    p_diag[jerk_cols] = 1.0
+    q = np.zeros(n_var)
+    if margin:
+        q[scale_col] = 1.0
+    else:
+        p_diag[jerk_cols] = 1.0
     solver = SocpSolver(
-        sp.diags(p_diag, format="csc"), np.zeros(n_var), a_pattern, np.asarray(bld.b_head), cones
+        sp.diags(p_diag, format="csc"), q, a_pattern, np.asarray(bld.b_head), cones
     )
     return _Template(
         m=m,
@@ -432,6 +447,61 @@ def _max_violation(cps: np.ndarray, region: Region, limits: Limits, dt: float) -
     return float(worst - 1.0)
 
 
+@dataclass(frozen=True)
+class _Setup:
+    """Numbers of one region problem at one duration (shared by both SOCPs)."""
+
+    m: int
+    dt: float
+    tpl: _Template
+    first: np.ndarray
+    last: np.ndarray
+    a_data: np.ndarray
+    b: np.ndarray
+    gamma: float
+    reason: str  # non-empty: the boundary conditions alone violate a limit
+
+
+def default_intervals(region: Region, duration: float, knot_spacing: float = 0.1) -> int:
+    """Knot intervals for ``duration``: :func:`knot_count`, more when the disc is small.
+
+    The boundary control points sit ``|v| dt`` from the entry/exit point: keeping that within
+    the radius keeps long dwells in small discs feasible (up to ``MAX_INTERVALS``).
+    """
+    m = knot_count(duration, knot_spacing)
+    speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
+    if speed > 0:
+        m = max(m, min(math.ceil(duration * speed / region.radius - 1e-9), MAX_INTERVALS))
+    return m
+
+
+def _setup(region: Region, limits: Limits, duration: float, m: int, margin: bool) -> _Setup:
+    has_jerk = limits.j_max is not None
+    tpl = _template(m, has_jerk, margin)
+    dt = duration / m
+    r = region.radius
+    first, last = boundary_control_points(region, dt)
+    fixed = ((np.concatenate([first, last]) - region.centre) / r).ravel()  # 12 scaled values
+    # Quantities fixed by the boundary conditions alone (kept out of the solver).
+    vals = np.linalg.norm((tpl.fixed_check @ fixed).reshape(-1, 2), axis=1)
+    bound = np.where(tpl.fixed_check_kind == _KIND_VEL, dt * limits.v_max / r, 1.0)
+    ratio = vals / bound
+    reason = ""
+    if ratio.size and ratio.max() > 1.0 + _BOUNDARY_TOL:
+        bad = int(np.argmax(ratio))
+        what = "velocity" if tpl.fixed_check_kind[bad] == _KIND_VEL else "position (disc)"
+        reason = f"boundary conditions alone violate the {what} limit (ratio {ratio[bad]:.6g})"
+    # Scaled link coefficients: alpha = dt v_max / r, beta = dt a_max / v_max and
+    # gamma = dt j_max / a_max (jerk cps normalised by j_max) or 1 (normalised by a_max / dt).
+    alpha = dt * limits.v_max / r
+    beta = dt * limits.a_max / limits.v_max
+    gamma = dt * limits.j_max / limits.a_max if has_jerk else 1.0
+    factors = np.array([1.0, alpha, beta, gamma])
+    a_data = tpl.a_base * factors[tpl.a_tag]
+    b = tpl.b_head + tpl.b_fixed @ fixed
+    return _Setup(m, dt, tpl, first, last, a_data, b, gamma, reason)
+
+
 def solve_region(
     region: Region,
     limits: Limits,
@@ -443,7 +513,7 @@ def solve_region(
 ) -> RegionSolution:
     """Solve the minimum-jerk region SOCP for in-region duration ``duration`` [s].
 
-    ``n_intervals`` (``M >= 4``) defaults to :func:`knot_count`.  Returns a
+    ``n_intervals`` (``M >= 4``) defaults to :func:`default_intervals`.  Returns a
     :class:`RegionSolution`; status INFEASIBLE also covers boundary conditions that violate the
     limits by themselves (e.g. ``|v_in| > v_max``), with a ``reason``.  A solver answer is
     accepted only if the returned control points satisfy every hull constraint (Bezier points in
@@ -452,56 +522,25 @@ def solve_region(
     """
     if not duration > 0:
         raise ValueError("duration must be positive")
-    if n_intervals is None:
-        m = knot_count(duration, knot_spacing)
-        # The boundary control points sit |v| dt from the entry/exit point: keep that within
-        # the radius, so long dwells in small discs stay feasible (up to 2000 intervals).
-        speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
-        if speed > 0:
-            m = max(m, min(math.ceil(duration * speed / region.radius - 1e-9), MAX_INTERVALS))
-    else:
-        m = int(n_intervals)
-    has_jerk = limits.j_max is not None
-    tpl = _template(m, has_jerk)
-    dt = duration / m
-    r = region.radius
-
-    first, last = boundary_control_points(region, dt)
-    fixed = ((np.concatenate([first, last]) - region.centre) / r).ravel()  # 12 scaled values
+    m = default_intervals(region, duration, knot_spacing) if n_intervals is None else int(
+        n_intervals)
+    setup = _setup(region, limits, duration, m, margin=False)
+    dt = setup.dt
 
     def fail(status: SocpStatus, reason: str, t: float = 0.0, it: int = 0) -> RegionSolution:
         return RegionSolution(status, None, dt, duration, m, t, it, reason=reason)
 
-    # Quantities fixed by the boundary conditions alone (kept out of the solver).
-    vals = np.linalg.norm((tpl.fixed_check @ fixed).reshape(-1, 2), axis=1)
-    bound = np.where(tpl.fixed_check_kind == _KIND_VEL, dt * limits.v_max / r, 1.0)
-    ratio = vals / bound
-    if ratio.size and ratio.max() > 1.0 + _BOUNDARY_TOL:
-        bad = int(np.argmax(ratio))
-        what = "velocity" if tpl.fixed_check_kind[bad] == _KIND_VEL else "position (disc)"
-        return fail(
-            SocpStatus.INFEASIBLE,
-            f"boundary conditions alone violate the {what} limit (ratio {ratio[bad]:.6g})",
-        )
-
-    # Scaled link coefficients: alpha = dt v_max / r, beta = dt a_max / v_max and
-    # gamma = dt j_max / a_max (jerk cps normalised by j_max) or 1 (normalised by a_max / dt).
-    alpha = dt * limits.v_max / r
-    beta = dt * limits.a_max / limits.v_max
-    gamma = dt * limits.j_max / limits.a_max if has_jerk else 1.0
-    factors = np.array([1.0, alpha, beta, gamma])
-    a_data = tpl.a_base * factors[tpl.a_tag]
-    b = tpl.b_head + tpl.b_fixed @ fixed
+    if setup.reason:
+        return fail(SocpStatus.INFEASIBLE, setup.reason)
     # Objective T/a_max^2 * int |jerk|^2 dt = T dt / a_max^2 * sum |j_ref J_k|^2 = M gamma^2 sum J^2
-    weight = m * gamma**2
+    weight = m * setup.gamma**2
+    tpl = setup.tpl
     p_data = np.full(tpl.jerk_cols.size, 2.0 * weight)
-
-    tpl.solver.update(P_data=p_data, A_data=a_data, b=b)
+    tpl.solver.update(P_data=p_data, A_data=setup.a_data, b=setup.b)
     res = tpl.solver.solve()
     if res.status is not SocpStatus.SOLVED:
         return fail(res.status, f"solver status {res.raw_status}", res.solve_time_s, res.iterations)
-    free = res.x[tpl.p_cols].reshape(-1, 2)
-    cps = np.concatenate([first, free * r + region.centre, last])
+    cps = _control_points(setup, res.x, region)
     viol = _max_violation(cps, region, limits, dt)
     if viol > check_tol:
         return fail(
@@ -511,15 +550,59 @@ def solve_region(
             res.iterations,
         )
     return RegionSolution(
-        SocpStatus.SOLVED,
-        cps,
-        dt,
-        duration,
-        m,
-        res.solve_time_s,
-        res.iterations,
+        SocpStatus.SOLVED, cps, dt, duration, m, res.solve_time_s, res.iterations,
         objective=res.objective,
     )
+
+
+def _control_points(setup: _Setup, x: np.ndarray, region: Region) -> np.ndarray:
+    free = x[setup.tpl.p_cols].reshape(-1, 2)
+    return np.concatenate([setup.first, free * region.radius + region.centre, setup.last])
+
+
+@dataclass(frozen=True)
+class _Margin:
+    """Outcome of the margin SOCP at one duration.
+
+    ``scale`` is the smallest factor by which the acceleration (and jerk) limits could be
+    multiplied and the duration still be feasible (``inf`` when no factor makes it feasible, e.g.
+    the disc or the speed limit alone forbid it); the duration is feasible iff ``scale <= 1``.
+    ``solution`` is the margin SOCP's own trajectory when it is feasible (else None).
+    """
+
+    scale: float
+    solution: RegionSolution | None
+    solve_time_s: float
+
+
+def _margin(region: Region, limits: Limits, duration: float, m: int,
+            check_tol: float = 1e-6) -> _Margin:
+    """Minimise the acceleration/jerk limit scale at ``duration`` (a feasibility margin).
+
+    Same constraints as :func:`solve_region` except that every acceleration (and jerk) cone
+    reads ``|y| <= s`` with a variable ``s`` that is minimised; the speed and disc cones stay.
+    The problem is feasible whenever the speed and disc constraints can hold at all, so it
+    needs no infeasibility certificate, and ``s`` tells how far from feasible ``duration`` is:
+    acceleration scales like ``1 / T^2`` for a time-scaled path, which guides the search.
+    """
+    setup = _setup(region, limits, duration, m, margin=True)
+    if setup.reason:
+        return _Margin(math.inf, None, 0.0)
+    tpl = setup.tpl
+    tpl.solver.update(A_data=setup.a_data, b=setup.b)
+    res = tpl.solver.solve()
+    if res.status is not SocpStatus.SOLVED:
+        return _Margin(math.inf, None, res.solve_time_s)
+    scale = float(res.x[-1])
+    solution = None
+    if scale <= 1.0:
+        cps = _control_points(setup, res.x, region)
+        if _max_violation(cps, region, limits, setup.dt) <= check_tol:
+            solution = RegionSolution(SocpStatus.SOLVED, cps, setup.dt, duration, m,
+                                      res.solve_time_s, res.iterations)
+        else:
+            scale = max(scale, 1.0 + 1e-9)  # not verified: count it as infeasible
+    return _Margin(scale, solution, res.solve_time_s)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -568,7 +651,7 @@ def shortest_feasible_dwell(
     limits: Limits,
     t_min: float = 0.0,
     *,
-    growth: float = 1.05,
+    growth: float = 1.25,
     rel_tol: float = 0.005,
     t_max: float = 30.0,
     knot_spacing: float = 0.1,
@@ -577,25 +660,38 @@ def shortest_feasible_dwell(
 
     Feasibility in ``T`` is not an interval at high speed (a fast straight pass is feasible for
     ``T`` just above ``2 r / v_max``, then infeasible because the vehicle can neither slow down
-    nor turn inside the disc, then feasible again), so no bisection over the whole range is
-    done.  Instead: start at the physical lower bound :func:`duration_lower_bound`, scan upward
-    geometrically (``T <- T * growth``) until a feasible ``T`` is found, then bisect between it
-    and the previous (infeasible) scan point down to a relative width ``rel_tol``.  Feasible
-    islands narrower than one scan step can be missed.  A numerical failure of the solver is
-    treated as infeasible.  If no ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
+    nor turn inside the disc, then feasible again), so the search goes upward from the physical
+    lower bound :func:`duration_lower_bound` and stops at the first feasible duration it meets:
+
+    1. At the lower bound (or at ``t_min`` when the observations ask for more): the minimum-jerk
+       SOCP when ``t_min`` dominates (usually feasible there), else the margin SOCP.
+    2. Upward, guided by the margin ``s(T)`` (the factor on the acceleration/jerk limits that
+       would make ``T`` feasible; feasible iff ``s <= 1``): a time-scaled path needs
+       acceleration ``~ 1 / T^2``, so ``T s(T)`` (an exponent of 1, which overshoots) is the next
+       trial; where even unlimited acceleration cannot do it (``s = inf``) the step is
+       ``growth``.
+    3. Between the last infeasible and the first feasible trial: interpolation of ``log s``
+       against ``log T`` (bisection where a margin is infinite) until the bracket is narrower
+       than ``rel_tol`` of its upper end; then one minimum-jerk solve at the upper end (the
+       margin SOCP's own trajectory if that fails).
+
+    Typically 3-5 SOCPs per region instead of a fixed-step scan. Feasible islands skipped by a
+    step can be missed. A numerical failure counts as infeasible. ``trace`` lists
+    ``(T, "solved" | "infeasible" | ...)`` of every SOCP (margin SOCPs by ``s <= 1``). If no
+    ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
     """
     if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
         raise ValueError("need growth > 1 and 0 < rel_tol < 1")
     impossible = dwell_impossible_reason(region, limits, t_min)
     if impossible is not None:
         raise InfeasibleRegion(region.poi_id, impossible)
-    t_lb = duration_lower_bound(region, limits, t_min)
-    t_lb = max(t_lb, 1e-3)
+    physical = duration_lower_bound(region, limits)
+    t_lb = max(duration_lower_bound(region, limits, t_min), 1e-3)
     n_solves = 0
     solver_time = 0.0
     trace: list[tuple[float, str]] = []
 
-    def attempt(duration: float) -> RegionSolution:
+    def exact(duration: float) -> RegionSolution:
         nonlocal n_solves, solver_time
         sol = solve_region(region, limits, duration, knot_spacing=knot_spacing)
         n_solves += 1
@@ -603,37 +699,91 @@ def shortest_feasible_dwell(
         trace.append((duration, sol.status.value))
         return sol
 
-    lo: float | None = None
-    found: RegionSolution | None = None
+    def margin(duration: float) -> _Margin:
+        nonlocal n_solves, solver_time
+        result = _margin(region, limits, duration,
+                         default_intervals(region, duration, knot_spacing))
+        n_solves += 1
+        solver_time += result.solve_time_s
+        trace.append((duration, "solved" if result.scale <= 1.0 else "infeasible"))
+        return result
+
+    def done(solution: RegionSolution) -> DwellResult:
+        return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace))
+
+    if t_min >= physical:
+        first = exact(t_lb)
+        if first.feasible:
+            return done(first)
+    lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
+    previous: tuple[float, float] | None = None  # the infeasible trial before it
+    hi: tuple[float, float, RegionSolution] | None = None  # smallest feasible trial
+    blind = 2.0 * rel_tol  # step where no margin guides it; doubles while none does
     duration = t_lb
-    while duration <= t_max * (1.0 + 1e-12):
-        sol = attempt(duration)
-        if sol.feasible:
-            found = sol
+    # bracket phase (regula falsi on log s against log T, Illinois-weighted, safeguarded)
+    weights = [1.0, 1.0]  # Illinois factors of log s at the low and high end
+    last_side = 0
+    widths: list[float] = []
+    while True:
+        result = margin(duration)
+        if result.scale <= 1.0 and result.solution is not None:
+            hi = (duration, result.scale, result.solution)
+            side = 1
+        else:
+            previous, lo = lo, (duration, result.scale)
+            side = -1
+        if hi is not None and (lo is None or hi[0] - lo[0] <= rel_tol * hi[0]):
             break
-        lo = duration
-        if duration >= t_max:
-            break
-        duration = min(duration * growth, t_max)
-    if found is None:
-        speed = max(np.linalg.norm(region.v_in), np.linalg.norm(region.v_out))
-        raise InfeasibleRegion(
-            region.poi_id,
-            f"no feasible dwell up to {t_max:g} s with v_max={limits.v_max:g} m/s, "
-            f"a_max={limits.a_max:g} m/s^2"
-            + (f", j_max={limits.j_max:g} m/s^3" if limits.j_max is not None else "")
-            + f", r={region.radius:g} m and boundary speed {speed:g} m/s: "
-            "the turn is too sharp for the limits (cannot stop or turn inside the disc)",
-        )
-    if lo is not None:
-        hi_sol = found
-        hi = found.duration
-        while (hi - lo) > rel_tol * hi:
-            mid = 0.5 * (lo + hi)
-            sol = attempt(mid)
-            if sol.feasible:
-                hi, hi_sol = mid, sol
+        if hi is None:
+            assert lo is not None
+            if lo[0] >= t_max:
+                _raise_no_dwell(region, limits, t_max)
+            if not math.isfinite(lo[1]):
+                step = 1.0 + blind  # even unlimited acceleration cannot do it: small steps
+                blind = min(2.0 * blind, growth - 1.0)
             else:
-                lo = mid
-        found = hi_sol
-    return DwellResult(found, n_solves, solver_time, t_lb, tuple(trace))
+                exponent = 1.0  # s ~ T^-p; p = 1 overshoots a time-scaled path's p = 2
+                if previous is not None and math.isfinite(previous[1]) and previous[1] > lo[1]:
+                    exponent = math.log(previous[1] / lo[1]) / math.log(lo[0] / previous[0])
+                    exponent = min(max(exponent, 0.1), 2.0)
+                step = max(lo[1] ** (1.0 / exponent) * (1.0 + 2.0 * rel_tol), 1.0 + rel_tol)
+                step = min(step, growth)
+            duration = min(lo[0] * step, t_max)
+            continue
+        assert lo is not None
+        low, high = lo[0], hi[0]
+        if side == last_side:  # the same end moved twice: weigh the other one down
+            weights[0 if side > 0 else 1] *= 0.5
+        else:
+            weights = [1.0, 1.0]
+        last_side = side
+        widths.append(high - low)
+        if math.isfinite(lo[1]) and hi[1] > 0.0:
+            y_low, y_high = weights[0] * math.log(lo[1]), weights[1] * math.log(hi[1])
+            fraction = y_low / (y_low - y_high)
+            estimate = math.exp(math.log(low) + fraction * math.log(high / low))
+        else:
+            estimate = math.sqrt(low * high)
+        if len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]:
+            estimate = math.sqrt(low * high)  # slow progress: bisect
+        if estimate >= high * (1.0 - 0.8 * rel_tol):
+            duration = high * (1.0 - 0.95 * rel_tol)  # root near the top: close from below
+        elif estimate <= low * (1.0 + 0.8 * rel_tol):
+            duration = low * (1.0 + 0.95 * rel_tol)  # root near the bottom: close from above
+        else:
+            duration = estimate
+        duration = min(max(duration, low + 0.02 * (high - low)), high - 0.02 * (high - low))
+    solution = exact(hi[0])
+    return done(solution if solution.feasible else hi[2])
+
+
+def _raise_no_dwell(region: Region, limits: Limits, t_max: float) -> None:
+    speed = max(np.linalg.norm(region.v_in), np.linalg.norm(region.v_out))
+    raise InfeasibleRegion(
+        region.poi_id,
+        f"no feasible dwell up to {t_max:g} s with v_max={limits.v_max:g} m/s, "
+        f"a_max={limits.a_max:g} m/s^2"
+        + (f", j_max={limits.j_max:g} m/s^3" if limits.j_max is not None else "")
+        + f", r={region.radius:g} m and boundary speed {speed:g} m/s: "
+        "the turn is too sharp for the limits (cannot stop or turn inside the disc)",
+    )

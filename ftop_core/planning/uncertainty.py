@@ -162,14 +162,21 @@ def observation_block(
     spread = np.sqrt(q * q + 4.0 * q * v)  # lambda_+ - lambda_-
     lam_plus = v + 0.5 * (q + spread)
     one_minus_ratio = spread / lam_plus  # 1 - lambda_-/lambda_+, in (0, 1]
-    log_ratio = np.log1p(-one_minus_ratio)
-    # geometric sums: sum_{k<n} rho^k and rho * sum_{k<n-1} rho^k, computed without cancellation
-    sum_n = -np.expm1(n * log_ratio) / one_minus_ratio
-    ratio = 1.0 - one_minus_ratio
-    sum_n_minus_1 = -np.expm1((n - 1.0) * log_ratio) / one_minus_ratio  # = -1/rho for n = 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # rho = lambda_-/lambda_+ underflows to 0 when q >> v: log rho = -inf is handled below
+        log_ratio = np.log1p(-np.minimum(one_minus_ratio, 1.0))
+
+        def geometric(count: np.ndarray) -> np.ndarray:
+            """sum_{k < count} rho^k, without cancellation (0 for count = 0)."""
+            safe = np.where(count > 0, count, 1.0)
+            return np.where(count > 0, -np.expm1(safe * log_ratio) / one_minus_ratio, 0.0)
+
+        ratio = 1.0 - one_minus_ratio
+        sum_n = geometric(n)
+        # rho * sum_{k < n-1} rho^k, which is -1 for n = 0
+        identity = np.where(n > 0, ratio * geometric(n - 1.0), -1.0)
     # (QU)^n / lambda_+^n = sum_n * (QU)/lambda_+ - rho * sum_{n-1} * I
     scale = sum_n / lam_plus
-    identity = ratio * sum_n_minus_1
     s_a = scale * (v + q) - identity
     s_b = scale * (q * v)
     s_c = scale * 1.0
