@@ -46,6 +46,7 @@ with a reusable solver, and only numbers change between solves.  Rules:
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -165,11 +166,22 @@ class DwellResult:
     trace: tuple[tuple[float, str], ...] = field(default=(), repr=False)
 
 
+#: Knot-interval counts used (about 10 % apart above 14): every count is rounded up to one of
+#: these, so that a plan needs few distinct problem templates (each costs a few ms to build).
+KNOT_LADDER = (8, 9, 10, 11, 12, 13, 14, 16, 18, 20, 22, 24, 27, 30, 33, 36, 40, 44, 48, 53,
+               58, 64, 70, 77, 85, 93, 102, 112, 123, 135, 148, 163, 180, 200)
+
+
 def knot_count(duration: float, knot_spacing: float = 0.1, m_min: int = 8, m_max: int = 200) -> int:
-    """Number of knot intervals ``M = clamp(ceil(T / knot_spacing), m_min, m_max)``."""
+    """Knot intervals ``M``: ``clamp(ceil(T / knot_spacing), m_min, m_max)`` on the ladder.
+
+    Rounded up to :data:`KNOT_LADDER`, so the spacing is at most ``knot_spacing`` up to ``m_max``.
+    """
     if not duration > 0:
         raise ValueError("duration must be positive")
-    return int(min(max(math.ceil(duration / knot_spacing - 1e-9), m_min), m_max))
+    m = int(min(max(math.ceil(duration / knot_spacing - 1e-9), m_min), m_max))
+    index = bisect.bisect_left(KNOT_LADDER, m)
+    return min(KNOT_LADDER[index], m_max) if index < len(KNOT_LADDER) else m
 
 
 def boundary_control_points(region: Region, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -360,7 +372,7 @@ def _template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
         bld.point_row([(c, -v, _TAG_CONST) for c, v in terms], fixed)
         cones.append(("soc", 3))
 
-    check_rows: list[sp.csr_matrix] = []
+    check_rows: list[np.ndarray] = []
     check_kind: list[int] = []
     bez = _bezier_stencil(m)
     for i in range(bez.shape[0]):
@@ -378,14 +390,14 @@ def _template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
             row = np.zeros(6)
             for fc, fv in fixed:
                 row[fc] += fv
-            check_rows.append(sp.csr_matrix(row[None, :]))
+            check_rows.append(row)
             check_kind.append(_KIND_POS)
     for k in range(n_v):
         if k in (0, 1, m, m + 1):  # fixed by the boundary conditions: checked directly
             row = np.zeros(6)
             row[fixed_index[k + 1]] += 1.0
             row[fixed_index[k]] -= 1.0
-            check_rows.append(sp.csr_matrix(row[None, :]))
+            check_rows.append(row)
             check_kind.append(_KIND_VEL)
         else:
             cone([(o_v + k, 1.0)], [])
@@ -407,7 +419,7 @@ def _template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
     a_tag = np.asarray(bld.tags)[perm]
     a_pattern = sp.csc_matrix((a_base, a_ids.indices, a_ids.indptr), shape=a_ids.shape)
     b_fixed = sp.csr_matrix((bld.fix_vals, (bld.fix_rows, bld.fix_cols)), shape=(bld.n_rows, 12))
-    fixed_check = sp.kron(sp.vstack(check_rows), sp.identity(2), format="csr")
+    fixed_check = sp.csr_matrix(np.kron(np.array(check_rows), np.eye(2)))
 
     jerk_cols = 2 * o_j + np.arange(2 * n_j)
     p_diag = np.zeros(n_var)

@@ -36,6 +36,7 @@ __all__ = [
     "NonIntegerLoopError",
     "loop_samples",
     "observation_block",
+    "predict_update_power",
     "steady_state_peak",
     "stationary_posterior",
     "periodic_pattern_peak",
@@ -153,12 +154,32 @@ def observation_block(
     ``Q U = [[v + q, q v], [1, v]]`` (``lambda_+ lambda_- = v^2``), scaled by ``lambda_+^-n`` so
     that nothing overflows for large ``d``; vectorised over POIs.
     """
+    d = _as_count_array("observations d", observations, 1)
+    s = predict_update_power(process_noise, measurement_noise, sampling_rate, d - 1)
+    v = np.broadcast_to(_as_float_array("measurement noise v", measurement_noise), s.a.shape)
+    # U = [[v, 0], [1, v]] applied after (QU)^n:  U @ S
+    return Moebius(v * s.a, v * s.b, s.a + v * s.c, s.b + v * s.e)
+
+
+def predict_update_power(
+    process_noise: np.ndarray | float,
+    measurement_noise: np.ndarray | float,
+    sampling_rate: float,
+    count: np.ndarray | int,
+) -> Moebius:
+    """``(Q U)^n``: ``n`` times an update followed by a one-sample prediction (scaled).
+
+    Maps the prior at one observation to the prior ``n`` observations later, when every sample
+    in between is observed. Closed form from the eigenvalues of ``Q U = [[v + q, q v], [1, v]]``
+    (``lambda_+ lambda_- = v^2``), scaled by ``lambda_+^-n`` so that nothing overflows for
+    large ``n``; ``n = 0`` is the identity. Vectorised over POIs.
+    """
     w = _as_float_array("process noise w", process_noise)
     v = _as_float_array("measurement noise v", measurement_noise)
-    d = _as_count_array("observations d", observations, 1)
+    n_int = _as_count_array("observation count n", count, 0)
     q = w / float(sampling_rate)
-    w, v, d, q = np.broadcast_arrays(w, v, d, q)
-    n = (d - 1).astype(float)
+    w, v, n_int, q = np.broadcast_arrays(w, v, n_int, q)
+    n = n_int.astype(float)
     spread = np.sqrt(q * q + 4.0 * q * v)  # lambda_+ - lambda_-
     lam_plus = v + 0.5 * (q + spread)
     one_minus_ratio = spread / lam_plus  # 1 - lambda_-/lambda_+, in (0, 1]
@@ -181,8 +202,7 @@ def observation_block(
     s_b = scale * (q * v)
     s_c = scale * 1.0
     s_e = scale * v - identity
-    # U = [[v, 0], [1, v]] applied after (QU)^n:  U @ S
-    return Moebius(v * s_a, v * s_b, s_a + v * s_c, s_b + v * s_e)
+    return Moebius(s_a, s_b, s_c, s_e)
 
 
 def steady_state_peak(
