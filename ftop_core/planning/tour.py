@@ -30,9 +30,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__ = [
     "TourGeometry",
@@ -166,18 +168,42 @@ def exact_tour(centres_xy: np.ndarray) -> tuple[np.ndarray, float]:
 # ----------------------------------------------------------------------------------------------
 
 
-def _nearest_neighbour(dist: np.ndarray) -> list[int]:
-    """Nearest-neighbour construction starting at node 0."""
-    n = dist.shape[0]
+def _nearest_neighbour(pts: np.ndarray) -> list[int]:
+    """Nearest-neighbour construction starting at node 0 (ties: the lowest index).
+
+    Exact and near-linear: a k-d tree over the unvisited nodes, rebuilt when half of its nodes
+    have been visited, answers "nearest unvisited" with a growing number of neighbours.
+    """
+    n = pts.shape[0]
     visited = np.zeros(n, dtype=bool)
     tour = [0]
     visited[0] = True
     cur = 0
+    alive = np.arange(1, n)
+    tree = cKDTree(pts[alive]) if alive.size else None
+    stale = 0  # visited nodes still in the tree
     for _ in range(n - 1):
-        row = np.where(visited, np.inf, dist[cur])
-        cur = int(np.argmin(row))
+        assert tree is not None
+        k = min(8, alive.size)
+        while True:
+            _, found = tree.query(pts[cur], k=k)
+            found = np.atleast_1d(found)
+            nodes = alive[found]
+            free = nodes[~visited[nodes]]
+            if free.size or k >= alive.size:
+                break
+            k = min(4 * k, alive.size)
+        diff = pts[free] - pts[cur]
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        best = dist.min()
+        cur = int(free[dist == best].min())
         visited[cur] = True
         tour.append(cur)
+        stale += 1
+        if 2 * stale > alive.size and len(tour) < n:
+            alive = np.flatnonzero(~visited)
+            tree = cKDTree(pts[alive])
+            stale = 0
     return tour
 
 
@@ -189,19 +215,42 @@ class _LocalSearch:
     tour length (m) incrementally from the move deltas.
     """
 
-    def __init__(self, dist: np.ndarray, neigh: list[list[int]], tour: list[int], eps: float):
+    def __init__(self, pts: np.ndarray, neigh: list[list[int]], neigh_d: list[list[float]],
+                 tour: list[int], eps: float):
         self.n = len(tour)
-        self.d = dist.tolist()
+        xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
+        sqrt = math.sqrt
+
+        def dist(a: int, b: int) -> float:  # as numpy's sqrt(dx * dx + dy * dy)
+            dx = xs[a] - xs[b]
+            dy = ys[a] - ys[b]
+            return sqrt(dx * dx + dy * dy)
+
+        self.dist = dist
+        self.xs, self.ys = xs, ys
         self.neigh = neigh
+        self.neigh_d = neigh_d
         self.t = list(tour)
         self.pos = [0] * self.n
         for i, v in enumerate(self.t):
             self.pos[v] = i
         self.eps = eps
         succ = self.t[1:] + self.t[:1]
-        self.length = float(sum(self.d[a][b] for a, b in zip(self.t, succ, strict=True)))
+        self.length = float(sum(dist(a, b) for a, b in zip(self.t, succ, strict=True)))
         self.queue: deque[int] = deque()
         self.queued = [False] * self.n
+        # (position, previous node) of every write since the last mark, to undo a kick cheaply
+        self.journal: list[int] | None = None
+
+    def undo(self) -> None:
+        """Restore the tour as it was when ``journal`` was started (newest write first)."""
+        journal, t, pos = self.journal, self.t, self.pos
+        assert journal is not None
+        for k in range(len(journal) - 2, -1, -2):
+            t[journal[k]] = journal[k + 1]
+        for k in range(0, len(journal), 2):
+            p = journal[k]
+            pos[t[p]] = p
 
     # -- primitive operations ------------------------------------------------------------------
 
@@ -224,9 +273,12 @@ class _LocalSearch:
         if 2 * span > n:
             i, j = (j + 1) % n, (i - 1) % n
             span = n - span
+        journal = self.journal
         for _ in range(span // 2):
             a = t[i]
             b = t[j]
+            if journal is not None:
+                journal.extend((i, a, j, b))
             t[i] = b
             pos[b] = i
             t[j] = a
@@ -258,7 +310,10 @@ class _LocalSearch:
             first = (pos[after] + 1) % n
             vals = seg + [t[(first + k) % n] for k in range(m_bwd)]
         p = first
+        journal = self.journal
         for v in vals:
+            if journal is not None:
+                journal.extend((p, t[p]))
             t[p] = v
             pos[v] = p
             p += 1
@@ -269,20 +324,25 @@ class _LocalSearch:
 
     def _try_two_opt(self, a: int) -> bool:
         """First improving 2-opt move adding an edge from ``a`` to one of its neighbours."""
-        n, t, pos, d, eps = self.n, self.t, self.pos, self.d, self.eps
-        da = d[a]
+        # distances are written out (no calls): this is the hot loop of the tour heuristic
+        n, t, pos, eps = self.n, self.t, self.pos, self.eps
+        xs, ys, sqrt = self.xs, self.ys, math.sqrt
+        near, near_d = self.neigh[a], self.neigh_d[a]
+        xa, ya = xs[a], ys[a]
         pa_ = pos[a]
         # successor direction: (a, sa), (c, sc) -> (a, c), (sa, sc)
         sa = t[(pa_ + 1) % n]
-        d_a_sa = da[sa]
-        for c in self.neigh[a]:
-            dac = da[c]
+        dx, dy = xa - xs[sa], ya - ys[sa]
+        d_a_sa = sqrt(dx * dx + dy * dy)
+        for c, dac in zip(near, near_d, strict=True):
             if dac >= d_a_sa - eps:
                 break
             sc = t[(pos[c] + 1) % n]
             if c == sa or sc == a:
                 continue
-            delta = dac + d[sa][sc] - d_a_sa - d[c][sc]
+            dx, dy = xs[sa] - xs[sc], ys[sa] - ys[sc]
+            ex, ey = xs[c] - xs[sc], ys[c] - ys[sc]
+            delta = dac + sqrt(dx * dx + dy * dy) - d_a_sa - sqrt(ex * ex + ey * ey)
             if delta < -eps:
                 self._reverse(pos[sa], pos[c])
                 self.length += delta
@@ -290,15 +350,17 @@ class _LocalSearch:
                 return True
         # predecessor direction: (pa, a), (pc, c) -> (a, c), (pa, pc)
         pa = t[pa_ - 1]
-        d_a_pa = da[pa]
-        for c in self.neigh[a]:
-            dac = da[c]
+        dx, dy = xa - xs[pa], ya - ys[pa]
+        d_a_pa = sqrt(dx * dx + dy * dy)
+        for c, dac in zip(near, near_d, strict=True):
             if dac >= d_a_pa - eps:
                 break
             pc = t[pos[c] - 1]
             if c == pa or pc == a:
                 continue
-            delta = dac + d[pa][pc] - d_a_pa - d[c][pc]
+            dx, dy = xs[pa] - xs[pc], ys[pa] - ys[pc]
+            ex, ey = xs[c] - xs[pc], ys[c] - ys[pc]
+            delta = dac + sqrt(dx * dx + dy * dy) - d_a_pa - sqrt(ex * ex + ey * ey)
             if delta < -eps:
                 self._reverse(pos[c], pos[pa])
                 self.length += delta
@@ -308,7 +370,8 @@ class _LocalSearch:
 
     def _try_or_opt(self, a: int) -> bool:
         """First improving Or-opt move of a segment of 1-3 nodes with ``a`` at one end."""
-        n, t, pos, d, eps = self.n, self.t, self.pos, self.d, self.eps
+        n, t, pos, eps = self.n, self.t, self.pos, self.eps
+        xs, ys, sqrt = self.xs, self.ys, math.sqrt
         for seg_len in (1, 2, 3):
             if n < seg_len + 3:
                 break
@@ -318,13 +381,18 @@ class _LocalSearch:
                 last = t[(start + seg_len - 1) % n]
                 p = t[start - 1]
                 nx = t[(start + seg_len) % n]
-                gain = d[p][f] + d[last][nx] - d[p][nx]  # saved by removing the segment
+                xp, yp, xn, yn = xs[p], ys[p], xs[nx], ys[nx]
+                dx, dy = xp - xs[f], yp - ys[f]
+                ex, ey = xs[last] - xn, ys[last] - yn
+                fx, fy = xp - xn, yp - yn
+                # saved by removing the segment
+                gain = (sqrt(dx * dx + dy * dy) + sqrt(ex * ex + ey * ey)
+                        - sqrt(fx * fx + fy * fy))
                 if gain <= eps:
                     continue
                 for x, other in ((f, last), (last, f)):
-                    dx = d[x]
-                    for c in self.neigh[x]:
-                        dxc = dx[c]
+                    xo, yo = xs[other], ys[other]
+                    for c, dxc in zip(self.neigh[x], self.neigh_d[x], strict=True):
                         if dxc >= gain:
                             break
                         pc_ = pos[c]
@@ -332,10 +400,14 @@ class _LocalSearch:
                             continue  # c inside the segment
                         sc = t[(pc_ + 1) % n]
                         prc = t[pc_ - 1]
+                        xc, yc = xs[c], ys[c]
                         for e in (sc, prc):
                             if (pos[e] - start) % n < seg_len:
                                 continue
-                            delta = dxc + d[other][e] - d[c][e] - gain
+                            xe, ye = xs[e], ys[e]
+                            dx, dy = xo - xe, yo - ye
+                            ex, ey = xc - xe, yc - ye
+                            delta = dxc + sqrt(dx * dx + dy * dy) - sqrt(ex * ex + ey * ey) - gain
                             if delta < -eps:
                                 # final order: c, x..other, sc   or   prc, other..x, c
                                 if e == sc:
@@ -365,8 +437,11 @@ class _LocalSearch:
 
         B occupies positions start..start+len_b-1 and C the following len_c positions (cyclic).
         """
-        n, t, pos, d = self.n, self.t, self.pos, self.d
+        n, t, pos, d = self.n, self.t, self.pos, self.dist
         idx = [(start + k) % n for k in range(len_b + len_c)]
+        if self.journal is not None:
+            for i in idx:
+                self.journal.extend((i, t[i]))
         vals = [t[i] for i in idx]
         a = t[start - 1]
         dd = t[(start + len_b + len_c) % n]
@@ -376,7 +451,7 @@ class _LocalSearch:
         for i, v in zip(idx, new, strict=True):
             t[i] = v
             pos[v] = i
-        self.length += (d[a][c1] + d[c2][b1] + d[b2][dd]) - (d[a][b1] + d[b2][c1] + d[c2][dd])
+        self.length += (d(a, c1) + d(c2, b1) + d(b2, dd)) - (d(a, b1) + d(b2, c1) + d(c2, dd))
         self.push(a, b1, b2, c1, c2, dd)
 
 
@@ -389,6 +464,7 @@ def visit_order(
     neighbours: int = 8,
     max_segment: int = 50,
     accept_slack: float = 0.1,
+    progress: Callable[[float], None] | None = None,
 ) -> np.ndarray:
     """Visitation order of the POIs: a short closed tour over the disc centres (Sec. 4.2).
 
@@ -417,6 +493,10 @@ def visit_order(
         max_segment: largest segment length used by the kicks.
         accept_slack: threshold-acceptance slack as a fraction of the mean edge length
             (0 = accept only tours that are not longer).
+        progress: called with the fraction of kicks done every 256 kicks (it may raise).
+
+    Memory and time are near-linear in N: neighbour lists from a k-d tree, distances computed
+    when needed (no N x N matrix), a journal to undo a rejected kick.
 
     Returns:
         (N,) permutation of ``range(N)`` starting at 0 and oriented so that
@@ -428,16 +508,23 @@ def visit_order(
         raise ValueError("at least one centre is required")
     if n <= 3:
         return np.arange(n, dtype=np.intp)
-    dist = _distance_matrix(pts)
     k = min(neighbours, n - 1)
-    masked = dist + np.diag(np.full(n, np.inf))
-    near = np.argpartition(masked, k - 1, axis=1)[:, :k]
-    near_d = np.take_along_axis(masked, near, axis=1)
-    near = np.take_along_axis(near, np.argsort(near_d, axis=1, kind="stable"), axis=1)
+    _, near = cKDTree(pts).query(pts, k=k + 1)
+    near = np.asarray(near, dtype=np.intp).reshape(n, k + 1)
+    own = near == np.arange(n)[:, None]
+    # drop each node itself (the first column unless duplicates tie with it)
+    keep = ~own
+    keep[np.flatnonzero(keep.sum(axis=1) > k), -1] = False
+    near = near[keep].reshape(n, k)
+    diff = pts[near] - pts[:, None, :]
+    near_d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    order = np.argsort(near_d, axis=1, kind="stable")
+    near = np.take_along_axis(near, order, axis=1)
+    near_d = np.take_along_axis(near_d, order, axis=1)
     extent = float(np.max(np.ptp(pts, axis=0)))
     eps = 1e-10 * max(1.0, extent)
 
-    ls = _LocalSearch(dist, near.tolist(), _nearest_neighbour(dist), eps)
+    ls = _LocalSearch(pts, near.tolist(), near_d.tolist(), _nearest_neighbour(pts), eps)
     ls.push(*range(n))
     ls.run()
 
@@ -445,23 +532,26 @@ def visit_order(
     if max_kicks is not None:
         n_kicks = min(n_kicks, int(max_kicks))
     rng = np.random.default_rng(seed)
-    t, pos = ls.t, ls.pos
+    t = ls.t
     seg_max = max(1, min(int(max_segment), (n - 2) // 2))
     starts = rng.integers(0, n, size=n_kicks).tolist()
     lens_b = rng.integers(1, seg_max + 1, size=n_kicks).tolist()
     lens_c = rng.integers(1, seg_max + 1, size=n_kicks).tolist()
     best_t, best_len = t[:], ls.length
     slack = float(accept_slack) * ls.length / n  # fraction of the mean edge length (m)
-    for start, len_b, len_c in zip(starts, lens_b, lens_c, strict=True):
-        saved_t, saved_pos, saved_len = t[:], pos[:], ls.length
+    for kick, (start, len_b, len_c) in enumerate(zip(starts, lens_b, lens_c, strict=True)):
+        if progress is not None and kick % 256 == 0:
+            progress(kick / n_kicks)
+        saved_len = ls.length
+        ls.journal = []
         ls.segment_swap(start, len_b, len_c)
         ls.run()
         if ls.length < best_len - eps:
             best_t, best_len = t[:], ls.length
         elif ls.length > saved_len + eps + slack:
-            t[:] = saved_t
-            pos[:] = saved_pos
+            ls.undo()
             ls.length = saved_len
+        ls.journal = None
     return _canonical(best_t)
 
 
