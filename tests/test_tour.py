@@ -236,7 +236,8 @@ def test_local_search_tracks_length_and_reaches_two_opt_optimum():
     pts = rng.uniform(0.0, SIDE, size=(n, 2))
     dist = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
     neigh = [[int(j) for j in np.argsort(dist[i]) if j != i] for i in range(n)]  # full lists
-    ls = _LocalSearch(dist, neigh, rng.permutation(n).tolist(), eps=1e-9)
+    neigh_d = [[float(dist[i, j]) for j in row] for i, row in enumerate(neigh)]
+    ls = _LocalSearch(pts, neigh, neigh_d, rng.permutation(n).tolist(), eps=1e-9)
     ls.push(*range(n))
     ls.run()
     t = np.array(ls.t)
