@@ -158,7 +158,7 @@ def test_two_pois_at_different_heights_turn_back():
     "radii, vehicle",
     [
         ((150.0, 80.0), dict()),  # huge radii
-        ((10.0, 10.0), dict(a_max=200.0)),  # a_max >> v^2 / r
+        ((10.0, 10.0), dict(a_max=100.0)),  # a_max >> v^2 / r
         ((10.0, 10.0), dict(a_max=3.0)),  # a_max << v^2 / r: cannot turn inside the disc
         ((0.5, 10.0), dict()),  # tiny radius at full speed
     ],
@@ -181,22 +181,56 @@ def test_odd_problems_plan_or_fail_clearly(radii, vehicle):
 
 
 def test_infeasible_region_names_the_poi():
-    base = two_pois()
-    tiny = Poi("a", base.pois[0].position, 0.01, 0.5, 40.0)  # cannot slow down in 2 cm
-    problem = Problem((tiny, base.pois[1]), base.vehicle, 1.0)
+    # 0.1 m disc, 0.1 m/s^2: stopping from even 1 % of 100 m/s takes 5 m
+    pois = (Poi("a", (0.0, 0.0, 5.0), 0.1, 0.5, 40.0), Poi("b", (480.0, 120.0, 35.0), 60.0, 0.2,
+                                                         40.0))
+    problem = Problem(pois, Vehicle(100.0, 0.1, 20.0), 1.0)
     with pytest.raises(InfeasibleRegion, match="'a'") as caught:
-        plan(problem)
+        plan(problem, PlanOptions(turn_speed_factor=None))  # turn speed: 0.13 m/s would do
     assert caught.value.poi_id == "a"
     assert "also with links flown at" in str(caught.value)  # the slower fallbacks were tried
+    assert "to stop" in str(caught.value)
 
 
-def test_slower_links_rescue_a_region_too_small_for_v_max():
+def test_slower_links_rescue_regions_too_small_for_v_max():
     problem = two_pois(a_max=3.0)  # 16 m/s needs 43 m to stop; the discs are 20 m wide
-    result = plan(problem)
-    assert result.stats["cruise_speed"] < problem.vehicle.v_max
+    chosen = plan(problem)  # the turn-speed candidate: 1.3 sqrt(a_max r) = 7.1 m/s
+    check_guarantees(problem, chosen)
+    assert chosen.cruise_speed == pytest.approx(1.3 * np.sqrt(30.0))
+    assert "(v_max 16 m/s)" in chosen.cruise_note
+    result = plan(problem, PlanOptions(turn_speed_factor=None))  # v_max, then the fallback
     check_guarantees(problem, result)
-    failed = [t for t in result.stats["cruise_candidates"] if "error" in t]
-    assert failed and failed[0]["cruise_speed"] == problem.vehicle.v_max
+    assert result.cruise_speed < problem.vehicle.v_max
+    assert {s.poi_id for s in result.slowdowns} == {"a", "b"}
+    assert all("to stop" in s.reason for s in result.slowdowns)
+    assert max(result.link_speeds) == pytest.approx(result.cruise_speed)
+
+
+def test_only_the_links_of_a_small_disc_are_slowed_and_the_plan_says_so():
+    """The issue's case: one 0.5 m disc must not slow the whole loop."""
+    base = paper_scenario(8, seed=2, size=200.0)
+    small = base.pois[3]
+    pois = tuple(Poi(p.id, p.position, 0.5 if p is small else p.radius, p.process_noise,
+                     p.measurement_noise) for p in base.pois)
+    problem = Problem(pois, Vehicle(12.0, 17.3, 20.0), 1.0)
+    result = plan(problem)
+    check_guarantees(problem, result)
+    assert [s.poi_id for s in result.slowdowns] == [small.id]
+    k, n = result.order.index(small.id), len(pois)
+    speeds = np.array(result.link_speeds)
+    slowed = {(k - 1) % n, k}  # into and out of the small disc
+    assert all(speeds[i] < 12.0 for i in slowed)
+    others = [i for i in range(n) if i not in slowed]
+    assert np.all(speeds[others] == result.cruise_speed)
+    assert result.slowdowns[0].speed == pytest.approx(speeds[k])
+    # the trajectory flies them: entry and exit of the small region at the slow speed
+    t_in, t_out = result.trajectory.dwell[small.id]
+    sample = result.trajectory.sample(np.array([t_in, t_out]))
+    np.testing.assert_allclose(np.linalg.norm(sample.velocity, axis=1),
+                               [speeds[(k - 1) % n], speeds[k]], rtol=1e-6)
+    again = plan_from_dict(plan_to_dict(result))
+    assert again.slowdowns == result.slowdowns and again.link_speeds == result.link_speeds
+    assert small.id in result.cruise_note and "cruise 12 m/s" in result.cruise_note
 
 
 def test_cruise_search_makes_a_higher_speed_limit_no_worse():
@@ -206,12 +240,14 @@ def test_cruise_search_makes_a_higher_speed_limit_no_worse():
     reference = plan(slow)
     searched = plan(fast, PlanOptions(cruise_fractions=(1.0, 0.8, 0.6)))
     # 0.6 * 20 m/s = 12 m/s: the same links as the slow plan, with more room in the regions
-    assert searched.max_variance <= reference.max_variance * 1.01
-    assert searched.stats["cruise_speed"] in (20.0, 16.0, 12.0)
-    assert len(searched.stats["cruise_candidates"]) == 3
+    assert searched.max_variance <= reference.max_variance
+    labels = [c["candidate"] for c in searched.stats["cruise_candidates"]]
+    assert labels[:3] == ["1 v_max", "0.8 v_max", "0.6 v_max"] and len(labels) == 4
+    assert searched.max_variance == min(c["max_variance"]
+                                        for c in searched.stats["cruise_candidates"])
     check_guarantees(fast, searched)
     assert np.linalg.norm(searched.trajectory.sample(0.0).velocity) == pytest.approx(
-        searched.stats["cruise_speed"])
+        searched.link_speeds[-1])
 
 
 def test_parallel_region_search_gives_the_same_plan():

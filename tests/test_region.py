@@ -224,13 +224,29 @@ def test_impossible_turn_raises_with_poi_id():
     assert "to stop" in info.value.reason and "20 m/s" in info.value.reason
 
 
-def test_scan_limit_reason_when_braking_is_possible():
+def test_braking_check_knows_the_jerk_limit():
     region = turn_region(150.0, 6.0, radius=2.0, poi_id="poi-7")
-    limits = Limits(6.0, 5.0, j_max=0.5)  # can brake in the disc, but the jerk limit forbids it
+    limits = Limits(6.0, 5.0, j_max=0.5)  # a_max alone could stop in 3.6 m, not with the jerk
     with pytest.raises(InfeasibleRegion) as info:
         shortest_feasible_dwell(region, limits, t_max=12.0)
     assert info.value.poi_id == "poi-7"
-    assert "12 s" in info.value.reason and "r=2" in info.value.reason
+    assert "to stop" in info.value.reason and "j_max 0.5" in info.value.reason
+    # the jerk limit's stopping profile: s < a^2 / j, a triangle of 2 sqrt(s / j) seconds at
+    # s / 2 on average; above, a trapezoid of s / a + a / j seconds
+    from ftop_core.planning.region import stopping
+
+    distance, duration = stopping(6.0, limits)
+    assert duration == pytest.approx(2.0 * np.sqrt(6.0 / 0.5))
+    assert distance == pytest.approx(0.5 * 6.0 * duration)
+    assert stopping(60.0, limits)[1] == pytest.approx(60.0 / 5.0 + 5.0 / 0.5)
+
+
+def test_scan_limit_reason():
+    region = turn_region(90.0, 16.0, radius=R, poi_id="poi-8")  # needs about 1.4 s
+    with pytest.raises(InfeasibleRegion) as info:
+        shortest_feasible_dwell(region, Limits(16.0, A_MAX), t_max=1.0)
+    assert info.value.poi_id == "poi-8"
+    assert "1 s" in info.value.reason and "r=10" in info.value.reason
 
 
 def test_input_validation():

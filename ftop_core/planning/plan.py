@@ -3,8 +3,8 @@
 ``plan(problem)``:
 
 1. Visit order: a TSP tour over the disc centres (:func:`ftop_core.planning.tour.visit_order`), the
-   entry/exit points of every region and the straight links between them, flown at v_max
-   with zero acceleration (Eq. 20-22).
+   entry/exit points of every region and the straight links between them, each flown at a
+   constant speed with zero acceleration (Eq. 20-22).
 2. Observations: d_i from the exact steady-state bound (Sec. 4.1) with the links' travel time
    as the fixed part of the loop; the first run assumes no minimum dwell (as Alg. 1).
 3. Region trajectories: for each region, the shortest feasible dwell ``T_i >= d_i / f_s``
@@ -17,6 +17,21 @@
 6. The reported bound is computed from the trajectory itself over every sampling phase
    (:mod:`ftop_core.planning.observability`): it counts the observations of links that cross other
    regions too, so it equals what a Kalman filter fed by the planned positions converges to.
+
+Link speeds (where this differs from the paper, which flies every link at v_max):
+
+- Candidates: every link at ``f v_max`` for each ``f`` of ``PlanOptions.cruise_fractions``
+  (default: v_max only), and the turn-speed candidate: link k at
+  ``min(v_max, c sqrt(a_max r))`` with ``r`` the smaller radius of its two discs and
+  ``c = PlanOptions.turn_speed_factor`` (1.3: about the fastest uniform speed that still pays
+  in the paper's scenarios, whatever the limits, since speed scales as ``sqrt(a r)``). It is
+  only tried when it is below v_max somewhere. The plan with the lowest bound wins. So a
+  higher v_max keeps links that were fast enough and only adds faster options, and the bound
+  does not rise with v_max (or a_max): checked exactly over the paper's sweep.
+- Fallback, per link: when a region is infeasible at its links' speeds (a disc too small to
+  slow down in, a turn too sharp), only the two links into and out of that region are slowed,
+  by ``PlanOptions.fallback_fractions`` of their speed and then by factors of 0.7 down to
+  1 % of v_max; the plan reports each such POI, the speed and why (``Plan.slowdowns``).
 
 The loop starts (t = 0) at the entry point of the first region of the visit order.
 """
@@ -37,28 +52,37 @@ import numpy as np
 from ..errors import PlanningError
 from .gka import GkaInput, GkaResult, greedy_knockdown, optimal_observations
 from .observability import region_intervals, worst_phase_bound
-from .planfile import Plan
-from .problem import Problem
+from .planfile import Plan, Slowdown
+from .problem import Problem, check_problem
 from .region import (
+    MAX_INTERVALS,
     DwellResult,
     InfeasibleRegion,
     Limits,
     Region,
     RegionSolution,
     duration_lower_bound,
+    dwell_impossible_reason,
     shortest_feasible_dwell,
     solve_region,
+    stopping,
 )
 from .tour import TourGeometry, tour_geometry, visit_order
 from .trajectory import LineSegment, SplineSegment, Trajectory
 
-__all__ = ["PlanOptions", "ProgressCallback", "plan", "tour_regions"]
+__all__ = ["PlanOptions", "ProgressCallback", "plan", "tour_regions", "turn_speeds"]
 
 #: ``progress(stage, fraction)``: called by :func:`plan` as it works, with the stage name
-#: ("tour", "observations", "regions", "bound", ...) and the fraction of that stage done, in
-#: [0, 1]. It may raise (e.g. :class:`ftop_core.errors.PlanCancelled`) to stop the plan: the
-#: exception propagates out of :func:`plan` and nothing is returned.
+#: ("tour", "observations", "regions", "stretch", "bound") and the fraction of that stage done,
+#: in [0, 1] (a stage can run more than once, e.g. once per outer iteration). It is called at
+#: least every few tens of milliseconds of planning, also inside long stages and while worker
+#: processes search regions. It may raise (e.g. :class:`ftop_core.errors.PlanCancelled`) to stop
+#: the plan: the exception propagates out of :func:`plan`, worker processes are terminated and
+#: nothing is returned.
 ProgressCallback = Callable[[str, float], None]
+
+_FALLBACK_STEP = 0.7  # further slowdown factor after the fallback fractions
+_FALLBACK_FLOOR = 0.01  # slowest link, as a fraction of v_max
 
 
 def _no_progress(stage: str, fraction: float) -> None:
@@ -76,16 +100,17 @@ class PlanOptions:
         tour_seed: seed of the tour heuristic.
         knot_spacing: target knot spacing of the region B-splines, s.
         dwell_tolerance: relative precision of the shortest-dwell search.
-        cruise_fractions: link (cruise) speeds to try, as fractions of v_max; the plan with
+        cruise_fractions: uniform link speeds to try, as fractions of v_max; the plan with
             the lowest bound wins. The paper flies links at v_max only (``(1.0,)``, the
-            default); with e.g. ``(1.0, 0.9, 0.8)`` a higher v_max can never give a worse plan
-            than a lower one on the same list, because entering regions slower can shorten
-            the dwell more than it lengthens the links.
-        fallback_fractions: slower cruise speeds (fractions of v_max, tried in this order) used
-            only when every cruise fraction leaves a region infeasible, e.g. a disc too small
-            to slow down in at v_max; ``()`` fails instead.
-        workers: processes for the region searches. None (default): all cores, but only when
-            the calling process has a single thread (fork is then safe); 1: in this process.
+            default).
+        turn_speed_factor: ``c`` of the turn-speed candidate (links at
+            ``min(v_max, c sqrt(a_max r))``, module docstring); None: not tried (the paper).
+        fallback_fractions: slower speeds (fractions of a link's speed, tried in this order,
+            then further down by 0.7 each to 1 % of v_max) for the two links of a region that
+            is infeasible at their speed; ``()`` fails instead.
+        workers: processes for the region searches. None (default): all cores (at most 4),
+            but only when the calling process has a single thread (fork is then safe);
+            1: in this process.
     """
 
     observations: str = "exact"
@@ -94,6 +119,7 @@ class PlanOptions:
     knot_spacing: float = 0.1
     dwell_tolerance: float = 0.005
     cruise_fractions: tuple[float, ...] = (1.0,)
+    turn_speed_factor: float | None = 1.3
     fallback_fractions: tuple[float, ...] = (0.75, 0.5, 0.35, 0.25)
     workers: int | None = None
 
@@ -106,10 +132,13 @@ class PlanOptions:
             raise ValueError("knot_spacing must be > 0 and 0 < dwell_tolerance < 1")
         if self.workers is not None and self.workers < 1:
             raise ValueError("workers must be >= 1 or None")
-        if not all(0 < f <= 1 for f in self.fallback_fractions):
-            raise ValueError("fallback_fractions must be values in (0, 1]")
+        if not all(0 < f < 1 for f in self.fallback_fractions):
+            raise ValueError("fallback_fractions must be values in (0, 1)")
         if not self.cruise_fractions or not all(0 < f <= 1 for f in self.cruise_fractions):
             raise ValueError("cruise_fractions must be a non-empty list of values in (0, 1]")
+        factor = self.turn_speed_factor
+        if factor is not None and not (math.isfinite(factor) and factor > 0):
+            raise ValueError("turn_speed_factor must be > 0 or None")
 
 
 def tour_regions(
@@ -121,100 +150,49 @@ def tour_regions(
     """
     order = visit_order(problem.centres_xy, seed=seed)
     geometry = tour_geometry(problem.centres_xy, problem.radii, order)
-    return geometry, _regions(problem, geometry, speed or problem.vehicle.v_max)
+    speeds = np.full(geometry.n, speed or problem.vehicle.v_max)
+    return geometry, _regions(problem, geometry, speeds)
 
 
-def _regions(problem: Problem, geometry: TourGeometry, speed: float) -> list[Region]:
+def turn_speeds(geometry: TourGeometry, v_max: float, a_max: float, factor: float) -> np.ndarray:
+    """Link speeds of the turn-speed candidate: ``min(v_max, factor sqrt(a_max r))`` per link.
+
+    ``r`` is the smaller radius of the link's two discs (m); speeds in m/s, visit order.
+    """
+    radius = np.minimum(geometry.radii, np.roll(geometry.radii, -1))
+    return np.minimum(v_max, factor * np.sqrt(a_max * radius))
+
+
+def _regions(problem: Problem, geometry: TourGeometry, speeds: np.ndarray) -> list[Region]:
+    """Regions in visit order; region k is entered at ``speeds[k - 1]``, left at ``speeds[k]``."""
+    incoming = np.roll(speeds, 1)
     return [
         Region(
             poi_id=problem.pois[int(index)].id,
             centre=geometry.centres[k],
             radius=float(geometry.radii[k]),
             p_in=geometry.entry[k],
-            v_in=speed * geometry.entry_direction[k],
+            v_in=incoming[k] * geometry.entry_direction[k],
             p_out=geometry.exit[k],
-            v_out=speed * geometry.exit_direction[k],
+            v_out=speeds[k] * geometry.exit_direction[k],
         )
         for k, index in enumerate(geometry.order)
     ]
 
 
-class _RegionSolver:
-    """Shortest feasible dwell per (region, observations), cached, with statistics."""
+# ----------------------------------------------------------------------------------------------
+# Region searches (cached, optionally in worker processes)
+# ----------------------------------------------------------------------------------------------
 
-    def __init__(self, regions: list[Region], limits: Limits, rate: float,
-                 options: PlanOptions, progress: ProgressCallback = _no_progress) -> None:
-        self.regions, self.limits, self.rate, self.options = regions, limits, rate, options
-        self.progress = progress
-        self.cache: dict[tuple[int, int], RegionSolution] = {}
-        self.solves = 0
-        self.solver_time = 0.0
-        self.search_time = 0.0
-
-    def t_max(self, region: Region, t_min: float) -> float:
-        """Give up above this dwell: ``t_min`` plus generous multiples of the natural scales."""
-        v, a = self.limits.v_max, self.limits.a_max
-        natural = 2 * region.radius / v + 2 * v / a + duration_lower_bound(region, self.limits)
-        return t_min + max(30.0, 6.0 * natural)
-
-    def _search(self, key: tuple[int, int]) -> DwellResult:
-        region = self.regions[key[0]]
-        return shortest_feasible_dwell(
-            region, self.limits, t_min=key[1] / self.rate,
-            rel_tol=self.options.dwell_tolerance, t_max=self.t_max(region, key[1] / self.rate),
-            knot_spacing=self.options.knot_spacing,
-        )
-
-    def _store(self, key: tuple[int, int], result: DwellResult) -> None:
-        self.solves += result.n_solves
-        self.solver_time += result.solver_time_s
-        self.cache[key] = result.solution
-
-    def dwells(self, observations: np.ndarray) -> list[RegionSolution]:
-        """Shortest feasible dwell of every region for ``observations`` (visit order)."""
-        keys = [(k, int(d)) for k, d in enumerate(observations)]
-        missing = [key for key in dict.fromkeys(keys) if key not in self.cache]
-        start = time.perf_counter()
-        workers = _worker_count(self.options.workers, len(missing))
-        if workers > 1:
-            global _ACTIVE_SOLVER
-            _ACTIVE_SOLVER = self
-            try:
-                with multiprocessing.get_context("fork").Pool(workers) as pool:
-                    outcomes = pool.map(_search_in_worker, missing,
-                                        chunksize=max(1, len(missing) // (4 * workers)))
-            finally:
-                _ACTIVE_SOLVER = None
-            for key, (result, error) in zip(missing, outcomes, strict=True):
-                if error is not None:
-                    raise error
-                self._store(key, result)
-        else:
-            for done, key in enumerate(missing):
-                self.progress("regions", done / len(missing))
-                self._store(key, self._search(key))
-        self.progress("regions", 1.0)
-        self.search_time += time.perf_counter() - start
-        return [self.cache[key] for key in keys]
-
-    def stretched(self, k: int, duration: float) -> RegionSolution:
-        start = time.perf_counter()
-        solution = solve_region(self.regions[k], self.limits, duration,
-                                knot_spacing=self.options.knot_spacing)
-        self.search_time += time.perf_counter() - start
-        self.solves += 1
-        self.solver_time += solution.solve_time_s
-        return solution
+_Task = tuple[Region, Limits, float, float, float, float]  # region, limits, t_min, tol, ...
 
 
-_ACTIVE_SOLVER: _RegionSolver | None = None  # handed to forked workers
-
-
-def _search_in_worker(key: tuple[int, int]) -> tuple[DwellResult | None, Exception | None]:
-    assert _ACTIVE_SOLVER is not None
+def _search(task: _Task) -> tuple[DwellResult | None, InfeasibleRegion | None]:
+    region, limits, t_min, tolerance, t_max, knot_spacing = task
     try:
-        return _ACTIVE_SOLVER._search(key), None
-    except PlanningError as error:
+        return shortest_feasible_dwell(region, limits, t_min=t_min, rel_tol=tolerance,
+                                       t_max=t_max, knot_spacing=knot_spacing), None
+    except InfeasibleRegion as error:
         return None, error
 
 
@@ -228,15 +206,142 @@ def _worker_count(requested: int | None, tasks: int) -> int:
     return max(1, min(os.cpu_count() or 1, 4, tasks // 8))
 
 
-def _observations(data: GkaInput, options: PlanOptions) -> GkaResult:
-    greedy = greedy_knockdown(data)
+class _Pool:
+    """A process pool made on first use and kept for the whole plan() call (then closed)."""
+
+    def __init__(self, requested: int | None) -> None:
+        self.requested = requested
+        self.pool: multiprocessing.pool.Pool | None = None
+        self.size = 1
+
+    def get(self, tasks: int) -> multiprocessing.pool.Pool | None:
+        if self.pool is None:
+            workers = _worker_count(self.requested, tasks)
+            if workers <= 1:
+                return None
+            self.pool = multiprocessing.get_context("fork").Pool(workers)
+            self.size = workers
+        return self.pool
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.terminate()  # also on cancel: nothing more is wanted from the workers
+            self.pool.join()
+            self.pool = None
+
+
+class _Infeasible(Exception):
+    """Regions (visit-order index, error) that are infeasible at their links' speeds."""
+
+    def __init__(self, failures: list[tuple[int, InfeasibleRegion]]) -> None:
+        super().__init__(failures)
+        self.failures = failures
+
+
+class _RegionSolver:
+    """Shortest feasible dwell per (region boundary state, observations), cached."""
+
+    def __init__(self, limits: Limits, rate: float, options: PlanOptions, pool: _Pool,
+                 progress: ProgressCallback) -> None:
+        self.limits, self.rate, self.options, self.pool = limits, rate, options, pool
+        self.progress = progress
+        self.cache: dict[tuple, RegionSolution | InfeasibleRegion] = {}
+        self.solves = 0
+        self.solver_time = 0.0
+        self.search_time = 0.0
+
+    def t_max(self, region: Region, t_min: float) -> float:
+        """Give up above this dwell: ``t_min`` plus generous multiples of the natural scales.
+
+        Scales of this region: crossing it, braking from its boundary speed and turning back
+        (with the jerk limit's ramps), the physical lower bound.
+        """
+        a, r = self.limits.a_max, region.radius
+        speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
+        cruise = min(self.limits.v_max, max(speed, math.sqrt(a * r)))
+        natural = 2 * r / cruise + 2 * stopping(speed, self.limits)[1] + 2 * cruise / a
+        natural += duration_lower_bound(region, self.limits)
+        return t_min + max(30.0, 6.0 * natural)
+
+    @staticmethod
+    def key(region: Region, observations: int) -> tuple:
+        return (region.poi_id, float(region.v_in @ region.v_in),
+                float(region.v_out @ region.v_out), int(observations))
+
+    def dwells(self, regions: list[Region], observations: np.ndarray) -> list[RegionSolution]:
+        """Shortest feasible dwell of every region for ``observations`` (visit order).
+
+        Raises _Infeasible listing every region that has none at its boundary speeds.
+        """
+        keys = [self.key(r, d) for r, d in zip(regions, observations, strict=True)]
+        missing = [k for k, key in enumerate(keys) if key not in self.cache]
+        unique: dict[tuple, int] = {}
+        for k in missing:
+            unique.setdefault(keys[k], k)
+        jobs = list(unique.items())
+        start = time.perf_counter()
+        tolerance, spacing = self.options.dwell_tolerance, self.options.knot_spacing
+        rate = self.rate
+
+        def task(k: int) -> _Task:
+            t_min = int(observations[k]) / rate
+            return (regions[k], self.limits, t_min, tolerance,
+                    self.t_max(regions[k], t_min), spacing)
+
+        self.progress("regions", 0.0)
+        pool = self.pool.get(len(jobs)) if len(jobs) >= 16 else None
+        tasks = [task(k) for _, k in jobs]
+        if pool is not None:
+            chunk = max(1, min(8, len(jobs) // (8 * self.pool.size)))
+            outcomes = pool.imap(_search, tasks, chunksize=chunk)
+        else:
+            outcomes = map(_search, tasks)
+        for done, ((key, _), outcome) in enumerate(zip(jobs, outcomes, strict=True), 1):
+            self._store(key, outcome)
+            self.progress("regions", done / len(jobs))
+        self.search_time += time.perf_counter() - start
+        failures = [(k, self.cache[key]) for k, key in enumerate(keys)
+                    if isinstance(self.cache[key], InfeasibleRegion)]
+        if failures:
+            raise _Infeasible(failures)  # type: ignore[arg-type]
+        return [self.cache[key] for key in keys]  # type: ignore[misc]
+
+    def _store(self, key: tuple, outcome: tuple[DwellResult | None, InfeasibleRegion | None]
+               ) -> None:
+        result, error = outcome
+        if result is None:
+            assert error is not None
+            self.cache[key] = error
+            return
+        self.solves += result.n_solves
+        self.solver_time += result.solver_time_s
+        self.cache[key] = result.solution
+
+    def stretched(self, region: Region, duration: float) -> RegionSolution:
+        start = time.perf_counter()
+        solution = solve_region(region, self.limits, duration,
+                                knot_spacing=self.options.knot_spacing)
+        self.search_time += time.perf_counter() - start
+        self.solves += 1
+        self.solver_time += solution.solve_time_s
+        return solution
+
+
+# ----------------------------------------------------------------------------------------------
+# One plan at given link speeds
+# ----------------------------------------------------------------------------------------------
+
+
+def _observations(data: GkaInput, options: PlanOptions, tick: Callable[[], None]) -> GkaResult:
+    greedy = greedy_knockdown(data, progress=tick)
     if options.observations == "gka":
         return greedy
-    return optimal_observations(data, start=greedy)
+    return optimal_observations(data, start=greedy, progress=tick)
 
 
 def _snap_loop(
-    solver: _RegionSolver, durations: list[RegionSolution], travel: float, rate: float
+    solver: _RegionSolver, regions: list[Region], durations: list[RegionSolution],
+    travel: float, rate: float,
 ) -> tuple[list[RegionSolution], int, dict]:
     """Stretch one dwell so that the loop is a whole number of samples (K / f_s)."""
     total = travel + sum(s.duration for s in durations)
@@ -248,11 +353,12 @@ def _snap_loop(
         if stretch <= 1e-12 * max(1.0, target):
             return durations, k + extra_samples, info
         for index in sorted(range(len(durations)), key=lambda i: -durations[i].duration):
-            candidate = solver.stretched(index, durations[index].duration + stretch)
+            solver.progress("stretch", 0.0)
+            candidate = solver.stretched(regions[index], durations[index].duration + stretch)
             if candidate.feasible:
                 snapped = list(durations)
                 snapped[index] = candidate
-                info.update(stretched_region=solver.regions[index].poi_id, stretch=stretch)
+                info.update(stretched_region=regions[index].poi_id, stretch=stretch)
                 return snapped, k + extra_samples, info
     raise PlanningError(
         "cannot stretch the loop to a whole number of sampling periods: no region is feasible "
@@ -262,7 +368,7 @@ def _snap_loop(
 
 def _build_trajectory(
     problem: Problem, geometry: TourGeometry, regions: list[Region],
-    solutions: list[RegionSolution], period: float, speed: float,
+    solutions: list[RegionSolution], period: float, speeds: np.ndarray,
 ) -> Trajectory:
     altitude = problem.vehicle.altitude
     segments: list[LineSegment | SplineSegment] = []
@@ -275,120 +381,139 @@ def _build_trajectory(
                                       poi_id=str(region.poi_id)))
         dwell[str(region.poi_id)] = (clock, clock + solution.duration)
         clock += solution.duration
-        link = float(geometry.link_length[k]) / speed
+        link = float(geometry.link_length[k]) / float(speeds[k])
         if link > 0:
             start = np.array([*geometry.exit[k], altitude])
-            velocity = np.array([*(speed * geometry.exit_direction[k]), 0.0])
+            velocity = np.array([*(speeds[k] * geometry.exit_direction[k]), 0.0])
             segments.append(LineSegment(clock, link, start, velocity))
             clock += link
     return Trajectory(period=period, segments=tuple(segments), dwell=dwell)
 
 
-def plan(
-    problem: Problem,
-    options: PlanOptions | None = None,
-    *,
-    progress: ProgressCallback | None = None,
-) -> Plan:
-    """Plan a feasible periodic monitoring trajectory with minimum worst-case uncertainty.
+def _fallback_speeds(base: float, options: PlanOptions, v_max: float) -> list[float]:
+    """Speeds to try, slowest last, for the links of a region infeasible at ``base`` m/s."""
+    speeds = [base * f for f in options.fallback_fractions]
+    if speeds:
+        floor = _FALLBACK_FLOOR * v_max
+        while speeds[-1] * _FALLBACK_STEP >= floor:
+            speeds.append(speeds[-1] * _FALLBACK_STEP)
+    return speeds
 
-    ``progress`` (see :data:`ProgressCallback`) is told the stage and how far it is; raising
-    from it cancels the plan.
 
-    Raises:
-        InfeasibleRegion: a region has no feasible dwell (names the POI and the cause).
-        PlanningError: any other reason the plan cannot be made.
-        Whatever ``progress`` raises (e.g. :class:`ftop_core.errors.PlanCancelled`).
+def _refused(region: Region, speed: float, limits: Limits, t_min: float) -> bool:
+    """True if the braking check refuses ``region`` entered and left at ``speed`` m/s."""
+    slower = replace(region, v_in=region.v_in * (speed / max(np.linalg.norm(region.v_in), 1e-300)),
+                     v_out=region.v_out * (speed / max(np.linalg.norm(region.v_out), 1e-300)))
+    return dwell_impossible_reason(slower, limits, t_min) is not None
+
+
+def _speed_list(speeds: list[float]) -> str:
+    """``"16, 12, 8, ..., 0.24, 0.16"`` (m/s)."""
+    shown = [f"{s:.3g}" for s in speeds]
+    return ", ".join(shown if len(shown) <= 6 else [*shown[:3], "...", *shown[-2:]])
+
+
+def _max_observations(regions: list[Region], rate: float) -> np.ndarray:
+    """Most observations per region: the longest dwell a spline of MAX_INTERVALS can fly.
+
+    Its boundary control points lie ``|v| dt`` from the entry/exit point and must stay in the
+    disc, so ``dt <= r / |v|`` and the dwell is at most ``MAX_INTERVALS r / |v|``.
     """
-    options = options or PlanOptions()
-    report = progress or _no_progress
-    started = time.perf_counter()
-    report("tour", 0.0)
-    order = visit_order(problem.centres_xy, seed=options.tour_seed)
-    geometry = tour_geometry(problem.centres_xy, problem.radii, order)
-    report("tour", 1.0)
-    tour_time = time.perf_counter() - started
-    best: Plan | None = None
-    failure: PlanningError | None = None
-    tried: list[dict] = []
-
-    def attempt(fraction: float) -> None:
-        nonlocal best, failure
-        speed = fraction * problem.vehicle.v_max
-        try:
-            candidate = _plan_at_speed(problem, options, geometry, speed, report)
-        except InfeasibleRegion as error:
-            failure = failure or error
-            tried.append({"cruise_speed": speed, "error": str(error)})
-            return
-        tried.append({"cruise_speed": speed, "max_variance": candidate.max_variance,
-                      "loop_time": candidate.loop_time})
-        if best is None or candidate.max_variance < best.max_variance:
-            best = candidate
-
-    for fraction in options.cruise_fractions:
-        attempt(fraction)
-    for fraction in options.fallback_fractions:  # slower links, only if nothing was feasible
-        if best is not None:
-            break
-        attempt(fraction)
-    if best is None:
-        assert failure is not None
-        speeds = ", ".join(f"{t['cruise_speed']:g}" for t in tried)
-        raise InfeasibleRegion(failure.poi_id,
-                               f"{failure.reason} (also with links flown at {speeds} m/s)")
-    stats = dict(best.stats)
-    stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
-                 cruise_candidates=tried)
-    return replace(best, stats=stats)
+    speed = np.array([max(np.linalg.norm(r.v_in), np.linalg.norm(r.v_out)) for r in regions])
+    radius = np.array([r.radius for r in regions])
+    longest = 0.9 * MAX_INTERVALS * radius / np.maximum(speed, 1e-9)
+    return np.maximum(np.floor(longest * rate), 1).astype(np.int64)
 
 
-def _plan_at_speed(
-    problem: Problem, options: PlanOptions, geometry: TourGeometry, speed: float,
-    report: ProgressCallback = _no_progress,
+def _plan_at_speeds(
+    problem: Problem, options: PlanOptions, geometry: TourGeometry, speeds: np.ndarray,
+    pool: _Pool, report: ProgressCallback, chosen: dict[int, tuple[float, str]] | None = None,
 ) -> Plan:
-    """One f-TOP plan with links flown at ``speed`` (m/s) and regions entered at that speed."""
+    """One f-TOP plan with link k flown at ``speeds[k]`` m/s (slowed per link where needed).
+
+    ``chosen``: regions whose size already made their links slower than the others (region
+    -> (speed, why)); reported with the slowdowns that infeasibility forces here.
+    """
     started = time.perf_counter()
     vehicle = problem.vehicle
     rate = problem.sampling_rate
     limits = Limits(vehicle.v_max, vehicle.a_max, vehicle.j_max)
-    regions = _regions(problem, geometry, speed)
     order = geometry.order
     w = problem.process_noise[order]
     v = problem.measurement_noise[order]
-    travel = float(geometry.link_length.sum()) / speed
-
-    solver = _RegionSolver(regions, limits, rate, options, report)
+    speeds = np.asarray(speeds, dtype=float).copy()
+    solver = _RegionSolver(limits, rate, options, pool, report)
+    slowed: dict[int, tuple[float, str]] = dict(chosen or {})  # region -> (speed, why)
+    tried: dict[int, list[float]] = {}
+    pending: dict[int, list[float]] = {}
     gka_time = 0.0
-    t0 = time.perf_counter()
-    report("observations", 0.0)
-    result = _observations(GkaInput(w, v, rate, travel, np.zeros(len(regions))), options)
-    gka_time += time.perf_counter() - t0
-    d = result.observations
-    history: list[dict] = [{"observations": int(d.sum()), "bound": result.max_variance}]
-    converged = False
-    for _ in range(options.max_outer_iterations):
-        solutions = solver.dwells(d)
-        dwell = np.array([s.duration for s in solutions])
+
+    def tick() -> None:
+        report("observations", 0.5)
+
+    while True:
+        regions = _regions(problem, geometry, speeds)
+        travel = float(np.sum(geometry.link_length / speeds))
+        most = _max_observations(regions, rate)
         t0 = time.perf_counter()
-        result = _observations(GkaInput(w, v, rate, travel, dwell), options)
+        report("observations", 0.0)
+        result = _observations(GkaInput(w, v, rate, travel, np.zeros(len(regions)), most),
+                               options, tick)
         gka_time += time.perf_counter() - t0
-        history.append({"observations": int(result.observations.sum()),
-                        "bound": result.max_variance,
-                        "loop_time": result.loop_time})
-        if np.array_equal(result.observations, d):
-            converged = True
-            break
         d = result.observations
-    solutions = solver.dwells(d)
-    solutions, samples, snap = _snap_loop(solver, solutions, travel, rate)
+        history: list[dict] = [{"observations": int(d.sum()), "bound": result.max_variance}]
+        converged = False
+        try:
+            for _ in range(options.max_outer_iterations):
+                solutions = solver.dwells(regions, d)
+                dwell = np.array([s.duration for s in solutions])
+                t0 = time.perf_counter()
+                most = np.maximum(most, np.floor(dwell * rate + 1e-9).astype(np.int64))
+                result = _observations(GkaInput(w, v, rate, travel, dwell, most), options, tick)
+                gka_time += time.perf_counter() - t0
+                report("observations", 1.0)
+                history.append({"observations": int(result.observations.sum()),
+                                "bound": result.max_variance,
+                                "loop_time": result.loop_time})
+                if np.array_equal(result.observations, d):
+                    converged = True
+                    break
+                d = result.observations
+            solutions = solver.dwells(regions, d)
+        except _Infeasible as infeasible:
+            for k, error in infeasible.failures:
+                base = max(speeds[k - 1], speeds[k])
+                if k not in pending:
+                    pending[k] = _fallback_speeds(base, options, vehicle.v_max)
+                    tried[k] = [base]
+                # skip (without solving anything) speeds the braking check already refuses;
+                # if even the slowest is refused, the region is infeasible at every one
+                while pending[k] and _refused(regions[k], pending[k][0], limits, d[k] / rate):
+                    tried[k].append(pending[k].pop(0))
+                if not pending[k]:
+                    raise InfeasibleRegion(
+                        error.poi_id,
+                        f"{error.reason} (also with links flown at {_speed_list(tried[k])} m/s)",
+                    ) from None
+                slower = pending[k].pop(0)
+                tried[k].append(slower)
+                slowed[k] = (slower, error.reason)
+                n = len(speeds)
+                speeds[(k - 1) % n] = min(speeds[(k - 1) % n], slower)
+                speeds[k] = min(speeds[k], slower)
+            continue
+        break
+
+    solutions, samples, snap = _snap_loop(solver, regions, solutions, travel, rate)
     period = samples / rate
-    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speed)
+    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speeds)
 
     t0 = time.perf_counter()
     report("bound", 0.0)
-    intervals = region_intervals(trajectory, geometry.centres, geometry.radii)
-    peaks_visit, observed_visit = worst_phase_bound(intervals, w, v, rate, samples)
+    intervals = region_intervals(trajectory, geometry.centres, geometry.radii,
+                                 progress=lambda f: report("bound", 0.5 * f))
+    peaks_visit, observed_visit = worst_phase_bound(
+        intervals, w, v, rate, samples, progress=lambda f: report("bound", 0.5 + 0.5 * f))
     bound_time = time.perf_counter() - t0
     report("bound", 1.0)
 
@@ -399,9 +524,12 @@ def _plan_at_speed(
     observations[order] = observed_visit
     ids = tuple(p.id for p in problem.pois)
     region_times = [s.duration for s in solutions]
+    slowdowns = tuple(Slowdown(str(regions[k].poi_id), float(speed), reason)
+                      for k, (speed, reason) in sorted(slowed.items()))
     stats = {
         "planning_time_s": time.perf_counter() - started,
-        "cruise_speed": speed,
+        "cruise_speed": float(speeds.max()),
+        "link_speed_min": float(speeds.min()),
         "tour_length_m": float(geometry.link_length.sum() + 2 * geometry.radii.sum()),
         "travel_time_s": travel,
         "observation_method": options.observations,
@@ -418,6 +546,7 @@ def _plan_at_speed(
         "dwell_min_s": float(min(region_times)),
         "dwell_max_s": float(max(region_times)),
         "loop_samples": samples,
+        "slowed_links": 2 * len(slowdowns),
         **snap,
     }
     return Plan(
@@ -434,4 +563,96 @@ def _plan_at_speed(
         j_max=vehicle.j_max,
         sampling_rate=rate,
         stats=stats,
+        cruise_speed=float(speeds.max()),
+        link_speeds=tuple(float(s) for s in speeds),
+        slowdowns=slowdowns,
     )
+
+
+_Candidate = tuple[str, np.ndarray, dict[int, tuple[float, str]]]
+
+
+def _candidates(geometry: TourGeometry, problem: Problem, options: PlanOptions
+                ) -> list[_Candidate]:
+    """(label, link speeds, regions that made links slower) of every candidate plan."""
+    v_max, a_max = problem.vehicle.v_max, problem.vehicle.a_max
+    found: list[_Candidate] = []
+    for fraction in options.cruise_fractions:
+        found.append((f"{fraction:g} v_max", np.full(geometry.n, fraction * v_max), {}))
+    factor = options.turn_speed_factor
+    if factor is not None:
+        turn = turn_speeds(geometry, v_max, a_max, factor)
+        if np.any(turn < v_max * (1.0 - 1e-9)):
+            top = float(turn.max())
+            chosen: dict[int, tuple[float, str]] = {}
+            region_speed = np.minimum(v_max, factor * np.sqrt(a_max * geometry.radii))
+            for k in np.flatnonzero(region_speed < top * (1.0 - 1e-9)):
+                chosen[int(k)] = (float(region_speed[k]), (
+                    f"a disc of radius {geometry.radii[k]:g} m: its links at "
+                    f"{factor:g} sqrt(a_max r)"))
+            found.append((f"turn speed {factor:g} sqrt(a_max r)", turn, chosen))
+    unique: list[_Candidate] = []
+    for candidate in found:
+        if not any(np.array_equal(candidate[1], other[1]) for other in unique):
+            unique.append(candidate)
+    return unique
+
+
+def plan(
+    problem: Problem,
+    options: PlanOptions | None = None,
+    *,
+    progress: ProgressCallback | None = None,
+) -> Plan:
+    """Plan a feasible periodic monitoring trajectory with minimum worst-case uncertainty.
+
+    ``progress`` (see :data:`ProgressCallback`) is told the stage and how far it is; raising
+    from it cancels the plan.
+
+    Raises:
+        ProblemError: the problem has values outside :data:`.problem.RANGES` (or overlapping
+            regions, duplicate ids...): :func:`.problem.check_problem`.
+        InfeasibleRegion: a region has no feasible dwell even with its links slowed to the
+            slowest fallback speed (names the POI, the cause and the speeds tried).
+        PlanningError: any other reason the plan cannot be made.
+        Whatever ``progress`` raises (e.g. :class:`ftop_core.errors.PlanCancelled`).
+    """
+    options = options or PlanOptions()
+    report = progress or _no_progress
+    started = time.perf_counter()
+    check_problem(problem)
+    report("tour", 0.0)
+    order = visit_order(problem.centres_xy, seed=options.tour_seed,
+                        progress=lambda fraction: report("tour", fraction))
+    geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+    report("tour", 1.0)
+    tour_time = time.perf_counter() - started
+    best: Plan | None = None
+    failure: InfeasibleRegion | None = None
+    tried: list[dict] = []
+    pool = _Pool(options.workers)
+    try:
+        for label, speeds, chosen in _candidates(geometry, problem, options):
+            try:
+                candidate = _plan_at_speeds(problem, options, geometry, speeds, pool, report,
+                                            chosen)
+            except InfeasibleRegion as error:
+                failure = failure or error
+                tried.append({"candidate": label, "cruise_speed": float(speeds.max()),
+                              "error": str(error)})
+                continue
+            tried.append({"candidate": label, "cruise_speed": candidate.cruise_speed,
+                          "max_variance": candidate.max_variance,
+                          "loop_time": candidate.loop_time,
+                          "slowed_links": candidate.stats["slowed_links"]})
+            if best is None or candidate.max_variance < best.max_variance:
+                best = candidate
+    finally:
+        pool.close()
+    if best is None:
+        assert failure is not None
+        raise failure
+    stats = dict(best.stats)
+    stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
+                 cruise_candidates=tried)
+    return replace(best, stats=stats)

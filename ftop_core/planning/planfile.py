@@ -6,7 +6,13 @@ plan.json (keys are a contract; more may be added)::
      "loop_time": s, "max_variance": ..., "order": [ids in visit order],
      "pois": [{"id", "observations", "peak_variance", "dwell": [t_in, t_out]}],   # problem order
      "trajectory": {...}, "limits": {"v_max", "a_max", "j_max"}, "sampling_rate_hz": f_s,
-     "stats": {...}}
+     "cruise_speed": m/s, "link_speeds": [m/s per link in visit order],
+     "slowdowns": [{"poi", "speed", "reason"}], "stats": {...}}
+
+``cruise_speed`` is the fastest speed a link is flown at (at most v_max); ``link_speeds[k]`` is
+the speed of the straight link from ``order[k]`` to ``order[k + 1]`` (cyclic); ``slowdowns``
+names every POI whose region forced its links in and out below the speed the planner chose
+(a disc too small or a turn too sharp to fly at that speed), with the speed and why.
 
 ``trajectory`` is :meth:`.trajectory.Trajectory.to_dict`; times are seconds from the
 loop start, positions metres ENU.
@@ -27,10 +33,19 @@ from ..errors import PlanFormatError
 from ..fileio import read_text, write_text_atomic
 from .trajectory import Trajectory, TrajectoryFormatError
 
-__all__ = ["Plan", "PLAN_FORMAT_VERSION", "plan_to_dict", "plan_from_dict", "save_plan",
-           "load_plan"]
+__all__ = ["Plan", "PLAN_FORMAT_VERSION", "Slowdown", "plan_to_dict", "plan_from_dict",
+           "save_plan", "load_plan"]
 
 PLAN_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Slowdown:
+    """Links into and out of the region of POI ``poi_id`` flown at ``speed`` (m/s), and why."""
+
+    poi_id: str
+    speed: float
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -49,6 +64,9 @@ class Plan:
         v_max, a_max, j_max: limits the plan was made with (m/s, m/s^2, m/s^3 or None).
         sampling_rate: f_s, Hz.
         stats: solver statistics (JSON-friendly values).
+        cruise_speed: fastest link speed flown, m/s (None: not recorded, e.g. baselines).
+        link_speeds: speed of each link in visit order (link k leaves ``order[k]``), m/s.
+        slowdowns: POIs whose regions forced slower links (see :class:`Slowdown`).
     """
 
     method: str
@@ -64,6 +82,28 @@ class Plan:
     j_max: float | None
     sampling_rate: float
     stats: Mapping[str, Any] = field(default_factory=dict)
+    cruise_speed: float | None = None
+    link_speeds: tuple[float, ...] = ()
+    slowdowns: tuple[Slowdown, ...] = ()
+
+    @property
+    def cruise_note(self) -> str:
+        """One line on the speeds actually flown, e.g. for the ``ftop plan`` summary.
+
+        ``"cruise 16 m/s"``; ``"cruise 17.1 m/s (v_max 24 m/s)"``; with slowdowns also
+        ``"; links of 'p3' at 3.2 m/s (...)"`` for the first few POIs that forced them.
+        """
+        if self.cruise_speed is None:
+            return f"v_max {self.v_max:g} m/s"
+        note = f"cruise {self.cruise_speed:.3g} m/s"
+        if self.cruise_speed < self.v_max * (1.0 - 1e-9):
+            note += f" (v_max {self.v_max:g} m/s)"
+        if self.slowdowns:
+            shown = ", ".join(f"{s.poi_id!r} at {s.speed:.3g} m/s" for s in self.slowdowns[:3])
+            more = len(self.slowdowns) - 3
+            note += f"; slower links for {shown}" + (f" and {more} more" if more > 0 else "")
+            note += f" ({self.slowdowns[0].reason})"
+        return note
 
 
 def _json_value(value: Any) -> Any:
@@ -103,6 +143,10 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
         "trajectory": plan.trajectory.to_dict(),
         "limits": {"v_max": plan.v_max, "a_max": plan.a_max, "j_max": plan.j_max},
         "sampling_rate_hz": plan.sampling_rate,
+        "cruise_speed": _json_value(plan.cruise_speed),
+        "link_speeds": [float(x) for x in plan.link_speeds],
+        "slowdowns": [{"poi": s.poi_id, "speed": float(s.speed), "reason": s.reason}
+                      for s in plan.slowdowns],
         "stats": _json_value(dict(plan.stats)),
     }
 
@@ -138,6 +182,11 @@ def plan_from_dict(data: Any) -> Plan:
             j_max=None if limits.get("j_max") is None else float(limits["j_max"]),
             sampling_rate=float(data["sampling_rate_hz"]),
             stats=dict(data.get("stats", {})),
+            cruise_speed=(None if data.get("cruise_speed") is None
+                          else float(data["cruise_speed"])),
+            link_speeds=tuple(float(x) for x in data.get("link_speeds", ())),
+            slowdowns=tuple(Slowdown(str(s["poi"]), float(s["speed"]), str(s["reason"]))
+                            for s in data.get("slowdowns", ())),
         )
     except TrajectoryFormatError as error:
         raise PlanFormatError(str(error)) from error

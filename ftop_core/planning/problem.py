@@ -36,6 +36,9 @@ __all__ = [
     "Vehicle",
     "Problem",
     "problem_from_dict",
+    "check_problem",
+    "RANGES",
+    "Range",
     "problem_to_dict",
     "load_problem",
     "save_problem",
@@ -47,6 +50,52 @@ SAMPLING_KEYS = ("rate_hz",)
 VEHICLE_KEYS = ("v_max", "a_max", "altitude", "j_max")
 VEHICLE_REQUIRED = ("v_max", "a_max", "altitude")
 POI_KEYS = ("id", "position", "radius", "process_noise", "measurement_noise")
+
+
+@dataclass(frozen=True)
+class Range:
+    """Accepted closed range of a problem value, its unit and why it is bounded."""
+
+    low: float
+    high: float
+    unit: str
+    why: str
+
+    def describe(self) -> str:
+        """``"0.1 to 100 m/s"``."""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.low:g} to {self.high:g}{unit}"
+
+
+_FRAME = ("a local ENU tangent plane is 0.8 km above the Earth's surface 100 km from its "
+          "origin")
+_NOISE = ("variances are in the squared units of the monitored quantity and only their "
+          "ratios matter (scaling every w and v by c scales the bound by c): choose units that "
+          "keep them in range")
+#: Accepted ranges of the values of a problem (validation refuses anything outside, naming
+#: the field, the POI, the range and the reason). Every planning stage is safe for all of it.
+RANGES: dict[str, Range] = {
+    "horizontal_position": Range(-1e5, 1e5, "m", _FRAME),
+    "vertical_position": Range(-1e4, 1e4, "m", "no multirotor flies 10 km above or below "
+                               "its frame's origin"),
+    "radius": Range(0.1, 1e4, "m", "below 0.1 m a multirotor's position error exceeds the "
+                    "disc; above 10 km a footprint is no disc in a flat frame"),
+    "process_noise": Range(1e-12, 1e12, "/s", _NOISE),
+    "measurement_noise": Range(1e-12, 1e12, "", _NOISE),
+    "noise_ratio": Range(1e-6, 1e8, "", "v f_s / w is how many samples of process noise one "
+                         "measurement is worth: below 1e-6 a measurement is exact, above 1e8 "
+                         "a POI needs more than 10 000 observations per loop before they "
+                         "count (and the filter's closed form loses precision beyond both)"),
+    "rate_hz": Range(1e-3, 1e3, "Hz", "a sensor sampling once per 1000 s to 1000 times a "
+                     "second; faster rates make loops of millions of samples"),
+    "v_max": Range(0.1, 100.0, "m/s", "multirotor speeds; slower plans loops of days"),
+    "a_max": Range(0.1, 100.0, "m/s^2", "up to about 10 g"),
+    "j_max": Range(0.1, 1e4, "m/s^3", "multirotor jerk limits"),
+    "altitude": Range(-1e4, 1e4, "m", "no multirotor flies 10 km above or below its frame's "
+                      "origin"),
+    "poi_count": Range(2, 100_000, "POIs", "planning time and memory grow linearly (about "
+                       "5 ms and 0.3 MB per POI): split larger areas between vehicles"),
+}
 
 
 class ProblemError(ValueError):
@@ -140,14 +189,90 @@ def _mapping(value: Any, where: str) -> Mapping[str, Any]:
     return value
 
 
+def _quote(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (error lines stay readable)."""
+    text = repr(value) if not isinstance(value, int) or value.bit_length() < 200 else (
+        f"an integer of {len(str(abs(value)))} digits")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _number(value: Any, where: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ProblemError(f"{where}: expected a number, got {value!r}")
-    number = float(value)
+        raise ProblemError(f"{where}: expected a number, got {_quote(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise ProblemError(f"{where}: {_quote(value)} is too large for a number") from None
     if not math.isfinite(number):
-        raise ProblemError(f"{where}: must be finite, got {value!r}")
+        raise ProblemError(f"{where}: must be finite, got {_quote(value)}")
     if positive and number <= 0:
-        raise ProblemError(f"{where}: must be > 0, got {value!r}")
+        raise ProblemError(f"{where}: must be > 0, got {_quote(value)}")
+    return number
+
+
+def _in_range(value: float, name: str, where: str) -> None:
+    """Refuse ``value`` outside ``RANGES[name]``, naming the range and why."""
+    accepted = RANGES[name]
+    if not accepted.low <= value <= accepted.high:
+        unit = f" {accepted.unit}" if accepted.unit else ""
+        raise ProblemError(
+            f"{where}: {value:.6g}{unit} is outside the accepted range "
+            f"{accepted.describe()} ({accepted.why})"
+        )
+
+
+def check_problem(problem: Problem) -> None:
+    """Refuse a problem that :func:`ftop_core.planning.plan.plan` cannot plan.
+
+    Every value must be in :data:`RANGES` (and finite), the ids unique and non-empty, the
+    regions disjoint (discs may touch). Raises :class:`ProblemError` naming the field, the POI,
+    the accepted range and why. :func:`problem_from_dict` calls it; so does ``plan()`` (for
+    problems built in code, e.g. from ROS messages).
+    """
+    count = len(problem.pois)
+    if count < 2:
+        raise ProblemError(f"pois: at least 2 POIs are needed, got {count}")
+    _in_range(count, "poi_count", "pois")
+    rate = problem.sampling_rate
+    _in_range(_finite(rate, "sampling.rate_hz"), "rate_hz", "sampling.rate_hz")
+    vehicle = problem.vehicle
+    for name in ("v_max", "a_max", "altitude"):
+        _in_range(_finite(getattr(vehicle, name), f"vehicle.{name}"), name, f"vehicle.{name}")
+    if vehicle.j_max is not None:
+        _in_range(_finite(vehicle.j_max, "vehicle.j_max"), "j_max", "vehicle.j_max")
+    seen: dict[str, int] = {}
+    for index, poi in enumerate(problem.pois):
+        where = f"pois[{index}] (id {_quote(poi.id)})"
+        if not isinstance(poi.id, str) or poi.id == "":
+            raise ProblemError(f"pois[{index}].id: expected a non-empty string, got "
+                               f"{_quote(poi.id)}")
+        if poi.id in seen:
+            raise ProblemError(
+                f"pois[{index}]: duplicate id {_quote(poi.id)} (also pois[{seen[poi.id]}])")
+        seen[poi.id] = index
+        if len(poi.position) != 3:
+            raise ProblemError(f"{where}.position: expected [x, y, z] in metres")
+        for k, coordinate in enumerate(poi.position):
+            field_name = f"{where}.position[{k}]"
+            _in_range(_finite(coordinate, field_name),
+                      "horizontal_position" if k < 2 else "vertical_position", field_name)
+        _in_range(_finite(poi.radius, f"{where}.radius"), "radius", f"{where}.radius")
+        w = _finite(poi.process_noise, f"{where}.process_noise")
+        v = _finite(poi.measurement_noise, f"{where}.measurement_noise")
+        _in_range(w, "process_noise", f"{where}.process_noise")
+        _in_range(v, "measurement_noise", f"{where}.measurement_noise")
+        _in_range(v * rate / w, "noise_ratio",
+                  f"{where}: measurement_noise * rate_hz / process_noise")
+    _check_overlaps(problem.pois)
+
+
+def _finite(value: Any, where: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ProblemError(f"{where}: expected a number, got {_quote(value)}") from None
+    if not math.isfinite(number):
+        raise ProblemError(f"{where}: must be finite, got {_quote(value)}")
     return number
 
 
@@ -155,21 +280,22 @@ def _poi(raw: Any, index: int) -> Poi:
     where = f"pois[{index}]"
     entry = _mapping(raw, where)
     if "id" in entry and isinstance(entry["id"], (str, int)) and not isinstance(entry["id"], bool):
-        where = f"pois[{index}] (id '{entry['id']}')"
+        where = f"pois[{index}] (id {_quote(str(entry['id']))})"
     _check_keys(entry, POI_KEYS, where)
     for key in POI_KEYS:
         if key not in entry:
             raise ProblemError(f"{where}: missing key '{key}'")
     raw_id = entry["id"]
     if isinstance(raw_id, bool) or not isinstance(raw_id, (str, int)) or str(raw_id) == "":
-        raise ProblemError(f"{where}.id: expected a non-empty string, got {raw_id!r}")
+        raise ProblemError(f"{where}.id: expected a non-empty string, got {_quote(raw_id)}")
     position = entry["position"]
     if (
         not isinstance(position, Sequence)
         or isinstance(position, (str, bytes))
         or len(position) != 3
     ):
-        raise ProblemError(f"{where}.position: expected [x, y, z] in metres, got {position!r}")
+        raise ProblemError(
+            f"{where}.position: expected [x, y, z] in metres, got {_quote(position)}")
     xyz = tuple(_number(c, f"{where}.position[{k}]") for k, c in enumerate(position))
     return Poi(
         id=str(raw_id),
@@ -183,20 +309,29 @@ def _poi(raw: Any, index: int) -> Poi:
 
 
 def _check_overlaps(pois: Sequence[Poi]) -> None:
-    """Regions are discs in x-y; two may touch but not overlap (Sec. 6.1)."""
+    """Regions are discs in x-y; two may touch but not overlap (Sec. 6.1).
+
+    Near-linear: only pairs closer than twice the largest radius are compared (k-d tree).
+    """
     if len(pois) < 2:
         return
-    xy = np.array([p.position[:2] for p in pois])
-    radii = np.array([p.radius for p in pois])
-    distance = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    reach = radii[:, None] + radii[None, :]
-    overlap = distance < reach * (1.0 - 1e-12)
-    np.fill_diagonal(overlap, False)
-    if np.any(overlap):
-        i, j = (int(k) for k in np.argwhere(overlap)[0])
+    from scipy.spatial import cKDTree  # lazy: only problems that are checked need it
+
+    xy = np.array([p.position[:2] for p in pois], dtype=float)
+    radii = np.array([p.radius for p in pois], dtype=float)
+    pairs = cKDTree(xy).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
+    if pairs.size == 0:
+        return
+    i, j = pairs[:, 0], pairs[:, 1]
+    distance = np.hypot(*(xy[i] - xy[j]).T)
+    reach = radii[i] + radii[j]
+    overlap = np.flatnonzero(distance < reach * (1.0 - 1e-12))
+    if overlap.size:
+        first = overlap[np.lexsort((j[overlap], i[overlap]))[0]]
+        a, b = int(i[first]), int(j[first])
         raise ProblemError(
-            f"pois: observation regions of '{pois[i].id}' and '{pois[j].id}' overlap "
-            f"(x-y distance {distance[i, j]:.3f} m < r_i + r_j = {reach[i, j]:.3f} m)"
+            f"pois: observation regions of {_quote(pois[a].id)} and {_quote(pois[b].id)} "
+            f"overlap (x-y distance {distance[first]:.3f} m < r_i + r_j = {reach[first]:.3f} m)"
         )
 
 
@@ -229,18 +364,14 @@ def problem_from_dict(data: Any) -> Problem:
     pois_raw = root["pois"]
     if not isinstance(pois_raw, Sequence) or isinstance(pois_raw, (str, bytes)):
         raise ProblemError(f"pois: expected a list of POIs, got {type(pois_raw).__name__}")
+    limit = int(RANGES["poi_count"].high)
+    if len(pois_raw) > limit:  # before reading them all
+        raise ProblemError(f"pois: {len(pois_raw)} POIs is outside the accepted range "
+                           f"{RANGES['poi_count'].describe()} ({RANGES['poi_count'].why})")
     pois = tuple(_poi(raw, index) for index, raw in enumerate(pois_raw))
-    if len(pois) < 2:
-        raise ProblemError(f"pois: at least 2 POIs are needed, got {len(pois)}")
-    seen: dict[str, int] = {}
-    for index, poi in enumerate(pois):
-        if poi.id in seen:
-            raise ProblemError(
-                f"pois[{index}]: duplicate id '{poi.id}' (also pois[{seen[poi.id]}])"
-            )
-        seen[poi.id] = index
-    _check_overlaps(pois)
-    return Problem(pois=pois, vehicle=vehicle, sampling_rate=rate)
+    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate)
+    check_problem(problem)
+    return problem
 
 
 def problem_to_dict(problem: Problem) -> dict[str, Any]:

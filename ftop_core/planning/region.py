@@ -56,7 +56,7 @@ import scipy.sparse as sp
 
 from ftop_core.errors import PlanningError
 from ftop_core.planning.bspline import BEZIER_MATRIX, bezier_points, derivative_control_points
-from ftop_core.planning.socp import SocpSolver, SocpStatus
+from ftop_core.planning.socp import SocpSolver, SocpStatus, default_settings
 
 __all__ = [
     "DwellResult",
@@ -72,6 +72,17 @@ __all__ = [
 ]
 
 _BOUNDARY_TOL = 1e-9  # relative tolerance on quantities fixed by the boundary conditions
+
+
+def _region_settings() -> object:
+    """Solver settings of the region SOCPs.
+
+    Feasibility about as tight as the project's default (every answer is verified anyway),
+    the duality gap looser (1e-6): the search decides feasibility and needs no optimum to
+    eight digits; this saves about 15 % of the interior-point iterations.
+    """
+    return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-8,
+                            tol_infeas_abs=1e-7, tol_infeas_rel=1e-7)
 MAX_INTERVALS = 2000  # knot intervals allowed when the geometry needs more than knot_count
 
 
@@ -429,7 +440,8 @@ def _template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
     else:
         p_diag[jerk_cols] = 1.0
     solver = SocpSolver(
-        sp.diags(p_diag, format="csc"), q, a_pattern, np.asarray(bld.b_head), cones
+        sp.diags(p_diag, format="csc"), q, a_pattern, np.asarray(bld.b_head), cones,
+        settings=_region_settings(),
     )
     return _Template(
         m=m,
@@ -630,14 +642,54 @@ def _reach(region: Region, point: np.ndarray, direction: np.ndarray) -> float:
     return along + math.sqrt(max(region.radius**2 - across2, 0.0))
 
 
+def stopping(speed: float, limits: Limits) -> tuple[float, float]:
+    """(shortest distance m, its time s) to stop from ``speed`` m/s along a line.
+
+    Starting with zero acceleration (the boundary state of every region), with
+    ``|a| <= a_max`` and, if given, ``|jerk| <= j_max``: the time-optimal profile ramps the
+    deceleration up and down symmetrically, so the distance is ``speed T / 2``.
+    """
+    a = limits.a_max
+    if limits.j_max is None:
+        duration = speed / a
+    else:
+        j = limits.j_max
+        duration = 2.0 * math.sqrt(speed / j) if speed <= a * a / j else speed / a + a / j
+    return 0.5 * speed * duration, duration
+
+
+def _hardest_braking_distance(speed: float, limits: Limits, duration: float) -> float:
+    """Distance (m) in ``duration`` s under the hardest deceleration, stopped at speed 0.
+
+    From zero acceleration, ``a(t) = max(-j t, -a_max)`` (or ``-a_max`` without a jerk limit)
+    is the pointwise lowest acceleration, so its speed and distance are lower bounds for any
+    admissible motion as long as its speed is positive.
+    """
+    a = limits.a_max
+    j = limits.j_max
+    ramp = 0.0 if j is None else a / j
+    lost = 0.0 if j is None else 0.5 * j * ramp * ramp  # speed lost during the ramp
+    if j is not None and speed <= lost:  # stops during the ramp
+        t = min(duration, math.sqrt(2.0 * speed / j))
+        return speed * t - j * t**3 / 6.0
+    x_ramp = 0.0 if j is None else speed * ramp - j * ramp**3 / 6.0
+    v_ramp = speed - lost
+    t = min(max(duration - ramp, 0.0), v_ramp / a)
+    if j is not None and duration <= ramp:
+        return speed * duration - j * duration**3 / 6.0
+    return x_ramp + v_ramp * t - 0.5 * a * t * t
+
+
 def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str | None:
     """Why no trajectory can stay ``>= t_min`` s in the disc, or None if that may be possible.
 
-    Necessary condition, exact for the motion along the entry direction u: with speed s along
-    u and ``|a| <= a_max``, the vehicle travels at least ``s^2 / (2 a_max)`` before its speed
-    along u reaches zero, and at least ``s T - a_max T^2 / 2`` in ``T <= s / a_max``. Both must
-    fit in the disc's extent along u. The same holds backwards in time for the exit. Any
-    duration is at least :func:`duration_lower_bound` (e.g. the turn ``|v_out - v_in| / a``).
+    Necessary condition, exact for the motion along the entry direction u (the components of
+    acceleration and jerk along u are within the limits too): with speed s along u, the
+    vehicle travels at least :func:`stopping` distance before its speed along u reaches zero,
+    and at least the distance of the hardest braking (``s T - a_max T^2 / 2`` without a jerk
+    limit) in ``T``. Both must fit in the disc's extent along u. The same holds backwards in
+    time for the exit. Any duration is at least :func:`duration_lower_bound` (e.g. the turn
+    ``|v_out - v_in| / a``).
     """
     a = limits.a_max
     t_min = duration_lower_bound(region, limits, t_min)
@@ -647,14 +699,15 @@ def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str
         if speed == 0.0:
             continue
         reach = _reach(region, point, velocity / speed)
-        braking = speed * speed / (2.0 * a)
+        braking, _ = stopping(speed, limits)
         if braking <= reach * (1.0 + 1e-9):
             continue
-        if t_min < speed / a and speed * t_min - 0.5 * a * t_min**2 <= reach * (1.0 + 1e-9):
+        if _hardest_braking_distance(speed, limits, t_min) <= reach * (1.0 + 1e-9):
             continue
+        jerk = f", j_max {limits.j_max:g} m/s^3" if limits.j_max is not None else ""
         return (f"{when} at {speed:g} m/s the vehicle needs {braking:.3g} m to stop "
-                f"(a_max {a:g} m/s^2) but the disc extends {reach:.3g} m, and it cannot stay "
-                f"inside for {t_min:g} s without stopping")
+                f"(a_max {a:g} m/s^2{jerk}) but the disc extends {reach:.3g} m, and it cannot "
+                f"stay inside for {t_min:g} s without stopping")
     return None
 
 
@@ -685,12 +738,13 @@ def shortest_feasible_dwell(
     3. Between the last infeasible and the first feasible trial: interpolation of ``log s``
        against ``log T`` (bisection where a margin is infinite) until the bracket is narrower
        than ``rel_tol`` of its upper end; then one minimum-jerk solve at the upper end (the
-       margin SOCP's own trajectory if that fails).
+       margin SOCP's own trajectory if that fails; that trajectory itself when its margin is
+       within 5 % of the limits, where the feasible set is small and both nearly coincide).
 
-    Typically 3-5 SOCPs per region instead of a fixed-step scan. Feasible islands skipped by a
-    step can be missed. A numerical failure counts as infeasible. ``trace`` lists
-    ``(T, "solved" | "infeasible" | ...)`` of every SOCP (margin SOCPs by ``s <= 1``). If no
-    ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
+    Typically 3-5 SOCPs per region instead of a fixed-step scan. Feasible islands skipped by
+    a step can be missed. A numerical failure counts as infeasible.
+    ``trace`` lists ``(T, "solved" | "infeasible" | ...)`` of every SOCP (margin SOCPs by
+    ``s <= 1``). If no ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
     """
     if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
         raise ValueError("need growth > 1 and 0 < rel_tol < 1")
@@ -785,6 +839,8 @@ def shortest_feasible_dwell(
         else:
             duration = estimate
         duration = min(max(duration, low + 0.02 * (high - low)), high - 0.02 * (high - low))
+    if hi[1] >= 0.95:
+        return done(hi[2])
     solution = exact(hi[0])
     return done(solution if solution.feasible else hi[2])
 
