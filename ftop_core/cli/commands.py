@@ -159,6 +159,7 @@ PLAN_METHODS = ("ftop", "constant", "linear", "gka2019")
 def _plan_for(
     problem: Problem, method: str, observations: str = "exact",
     cruise_fractions: tuple[float, ...] = (1.0,),
+    progress: Callable[[str, float], None] | None = None,
 ) -> Plan:
     """Plan with f-TOP or one of the baselines (all return the same Plan type)."""
     if method == "ftop":
@@ -168,7 +169,7 @@ def _plan_for(
             options = PlanOptions(observations=observations, cruise_fractions=cruise_fractions)
         except ValueError as error:
             raise CommandError(str(error)) from error
-        return plan(problem, options)
+        return plan(problem, options, progress=progress)
     from ..evaluation.baselines import plan_baseline
 
     return plan_baseline(problem, method)
@@ -195,11 +196,20 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.dt) and args.dt > 0):
         raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
     problem = load_problem(args.problem)
-    result = _plan_for(problem, args.method, args.observations, tuple(args.cruise_fractions))
+    import time
+
+    from .progress import StageProgress
+
+    progress = StageProgress(f"ftop plan: {args.problem}", sys.stderr, time.monotonic)
+    try:
+        result = _plan_for(problem, args.method, args.observations,
+                           tuple(args.cruise_fractions), progress)
+    finally:
+        progress.finish()
     save_plan(result, args.output)
     message = (
         f"{args.output}: {args.method}, {len(problem.pois)} POIs, loop {result.loop_time:g} s, "
-        f"worst bound {result.max_variance:.6g}"
+        f"worst bound {result.max_variance:.6g}, {result.cruise_note}"
     )
     if "planning_time_s" in result.stats:
         message += f", planned in {result.stats['planning_time_s']:.2f} s"

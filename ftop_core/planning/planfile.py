@@ -91,8 +91,16 @@ class Plan:
         """One line on the speeds actually flown, e.g. for the ``ftop plan`` summary.
 
         ``"cruise 16 m/s"``; ``"cruise 17.1 m/s (v_max 24 m/s)"``; with slowdowns also
-        ``"; links of 'p3' at 3.2 m/s (...)"`` for the first few POIs that forced them.
+        ``"; slower links for 'p3' at 3.2 m/s (why)"`` for the first few POIs that forced them.
         """
+        note = self.speed_note
+        if self.slowdowns:
+            note += f" ({self.slowdowns[0].reason})"
+        return note
+
+    @property
+    def speed_note(self) -> str:
+        """:attr:`cruise_note` without the reason (a plot title)."""
         if self.cruise_speed is None:
             return f"v_max {self.v_max:g} m/s"
         note = f"cruise {self.cruise_speed:.3g} m/s"
@@ -102,7 +110,6 @@ class Plan:
             shown = ", ".join(f"{s.poi_id!r} at {s.speed:.3g} m/s" for s in self.slowdowns[:3])
             more = len(self.slowdowns) - 3
             note += f"; slower links for {shown}" + (f" and {more} more" if more > 0 else "")
-            note += f" ({self.slowdowns[0].reason})"
         return note
 
 
