@@ -242,8 +242,9 @@ def test_cruise_search_makes_a_higher_speed_limit_no_worse():
     # 0.6 * 20 m/s = 12 m/s: the same links as the slow plan, with more room in the regions
     assert searched.max_variance <= reference.max_variance
     labels = [c["candidate"] for c in searched.stats["cruise_candidates"]]
-    assert labels[:3] == ["1 v_max", "0.8 v_max", "0.6 v_max"] and len(labels) == 4
-    assert searched.max_variance == min(c["max_variance"]
+    assert labels[0].startswith("turn speed") and labels[1:] == ["1 v_max", "0.8 v_max",
+                                                                  "0.6 v_max"]
+    assert searched.max_variance == min(c.get("max_variance", np.inf)
                                         for c in searched.stats["cruise_candidates"])
     check_guarantees(fast, searched)
     assert np.linalg.norm(searched.trajectory.sample(0.0).velocity) == pytest.approx(

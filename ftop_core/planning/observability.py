@@ -12,10 +12,10 @@ observations of straight links that cross other regions, and needs a loop that i
 number of samples.
 
 Cost (near-linear in the number of POIs): line segments meet discs in closed form (a quadratic
-in t), and only discs near a segment are tried (a k-d tree over the centres); spline pieces
-whose four Bezier points lie inside a disc are inside it throughout (convex hull), the others
-are sampled densely and bisected. The bound composes each pattern's runs of consecutive
-observations in closed form (:func:`.uncertainty.predict_update_power`), so its cost does not
+in t), and only discs near a segment are tried (:mod:`.spatial`); spline pieces whose four
+Bezier points lie inside a disc are inside it throughout (convex hull), the others are sampled
+densely and bisected. The bound composes each pattern's runs of consecutive observations in
+closed form (:func:`.uncertainty.predict_update_power`), so its cost does not
 grow with the number of samples per loop.
 """
 
@@ -25,9 +25,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from . import bspline
+from .spatial import ball_pairs
 from .trajectory import LineSegment, Trajectory
 from .uncertainty import Moebius, predict_update_power
 
@@ -57,46 +57,49 @@ class RegionIntervals:
 
 
 def _line_intervals(
-    segment: LineSegment, tree: cKDTree, centres: np.ndarray, reach: np.ndarray, r_max: float,
+    lines: list[LineSegment], centres: np.ndarray, reach: np.ndarray, r_max: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(poi, t_in, t_out) of the closed-form crossings of one straight segment (loop times)."""
-    start = segment.start[:2]
-    velocity = segment.velocity[:2]
-    length = float(np.hypot(*velocity)) * segment.duration
-    if segment.duration <= 0.0:
+    """(poi, t_in, t_out) of the closed-form crossings of straight segments (loop times)."""
+    lines = [segment for segment in lines if segment.duration > 0.0]
+    if not lines:
         return np.zeros(0, np.intp), np.zeros(0), np.zeros(0)
-    pieces = int(min(max(1, np.ceil(length / (4.0 * r_max))), 64))
-    spacing = length / pieces
-    fractions = (np.arange(pieces) + 0.5) / pieces
-    probes = start + np.outer(fractions, velocity * segment.duration)
-    found = tree.query_ball_point(probes, r_max * (1.0 + 1e-6) + 0.5 * spacing + 1e-9)
-    candidates = np.unique(np.concatenate([np.asarray(f, dtype=np.intp) for f in found]))
-    if candidates.size == 0:
-        return candidates, np.zeros(0), np.zeros(0)
-    offset = start - centres[candidates]
-    a = float(velocity @ velocity)
-    b = offset @ velocity
-    c = np.einsum("ij,ij->i", offset, offset) - reach[candidates] ** 2
-    if a == 0.0:  # hovering: inside throughout or never
-        inside = c <= 0.0
-        keep = candidates[inside]
-        return keep, np.full(keep.size, segment.start_time), np.full(
-            keep.size, segment.start_time + segment.duration)
-    discriminant = b * b - a * c
-    hit = discriminant >= 0.0
-    candidates, b, c, discriminant = candidates[hit], b[hit], c[hit], discriminant[hit]
-    root = np.sqrt(discriminant)
-    # cancellation-free roots of a t^2 + 2 b t + c = 0
-    big = -(b + np.where(b >= 0.0, root, -root))
+    start = np.array([segment.start[:2] for segment in lines])
+    velocity = np.array([segment.velocity[:2] for segment in lines])
+    duration = np.array([segment.duration for segment in lines])
+    begin = np.array([segment.start_time for segment in lines])
+    length = np.hypot(*velocity.T) * duration
+    # probes along each segment, at most 4 r_max apart (64 per segment at most)
+    pieces = np.minimum(np.maximum(1, np.ceil(length / (4.0 * r_max))), 64).astype(np.intp)
+    owner = np.repeat(np.arange(len(lines)), pieces)
+    first = np.cumsum(pieces) - pieces
+    fraction = (np.arange(owner.size) - first[owner] + 0.5) / pieces[owner]
+    probes = start[owner] + (velocity * duration[:, None])[owner] * fraction[:, None]
+    spacing = length[owner] / pieces[owner]
+    probe, candidate = ball_pairs(centres, probes, r_max * (1.0 + 1e-6) + 0.5 * spacing + 1e-9)
+    pair = np.unique(owner[probe].astype(np.int64) * centres.shape[0] + candidate)
+    line, poi = pair // centres.shape[0], pair % centres.shape[0]
+    offset = start[line] - centres[poi]
+    v = velocity[line]
+    a = np.einsum("ij,ij->i", v, v)
+    b = np.einsum("ij,ij->i", offset, v)
+    c = np.einsum("ij,ij->i", offset, offset) - reach[poi] ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        first = big / a
-        second = np.where(big != 0.0, c / big, first)
-    t_in = np.clip(np.minimum(first, second), 0.0, segment.duration)
-    t_out = np.clip(np.maximum(first, second), 0.0, segment.duration)
-    meets = np.minimum(first, second) <= segment.duration
-    meets &= np.maximum(first, second) >= 0.0
-    return (candidates[meets], segment.start_time + t_in[meets],
-            segment.start_time + t_out[meets])
+        discriminant = b * b - a * c
+        root = np.sqrt(np.maximum(discriminant, 0.0))
+        # cancellation-free roots of a t^2 + 2 b t + c = 0
+        big = -(b + np.where(b >= 0.0, root, -root))
+        one = big / a
+        other = np.where(big != 0.0, c / big, one)
+    low, high = np.minimum(one, other), np.maximum(one, other)
+    hover = a == 0.0  # hovering: inside throughout or never
+    low = np.where(hover, 0.0, low)
+    high = np.where(hover, duration[line], high)
+    meets = np.where(hover, c <= 0.0, (discriminant >= 0.0) & (low <= duration[line])
+                     & (high >= 0.0))
+    line, poi, low, high = line[meets], poi[meets], low[meets], high[meets]
+    t_in = begin[line] + np.clip(low, 0.0, duration[line])
+    t_out = begin[line] + np.clip(high, 0.0, duration[line])
+    return poi.astype(np.intp), t_in, t_out
 
 
 def _piece_positions(coefficients: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -107,8 +110,7 @@ def _piece_positions(coefficients: np.ndarray, local: np.ndarray) -> np.ndarray:
 
 
 def _spline_intervals(
-    trajectory: Trajectory, tree: cKDTree, centres: np.ndarray, reach: np.ndarray,
-    r_max: float,
+    trajectory: Trajectory, centres: np.ndarray, reach: np.ndarray, r_max: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(poi, t_in, t_out) of every spline piece of the loop against the discs near it."""
     pieces_start, pieces_length, coefficients, bezier = [], [], [], []
@@ -128,12 +130,9 @@ def _spline_intervals(
     hull = np.concatenate(bezier)  # (pieces, 4, 2): the curve piece is in their convex hull
     middle = hull.mean(axis=1)
     spread = np.linalg.norm(hull - middle[:, None, :], axis=2).max(axis=1)
-    found = tree.query_ball_point(middle, spread + r_max * (1.0 + 1e-6) + 1e-9)
-    counts = np.fromiter((len(f) for f in found), dtype=np.intp, count=len(found))
-    if counts.sum() == 0:
+    piece, poi = ball_pairs(centres, middle, spread + r_max * (1.0 + 1e-6) + 1e-9)
+    if piece.size == 0:
         return np.zeros(0, np.intp), np.zeros(0), np.zeros(0)
-    piece = np.repeat(np.arange(len(found)), counts)
-    poi = np.concatenate([np.asarray(f, dtype=np.intp) for f in found if len(f)])
     distance = np.linalg.norm(hull[piece] - centres[poi][:, None, :], axis=2)  # (pairs, 4)
     limit = reach[poi]
     whole = np.all(distance <= limit[:, None], axis=1)
@@ -232,16 +231,15 @@ def region_intervals(
     radii = np.asarray(radii, float)
     reach = radii * (1.0 + INSIDE_TOLERANCE)
     r_max = float(radii.max())
-    tree = cKDTree(centres)
-    found = [(np.zeros(0, np.intp), np.zeros(0), np.zeros(0))]
     lines = [s for s in trajectory.segments if isinstance(s, LineSegment)]
-    for index, segment in enumerate(lines):
-        if progress is not None and index % 256 == 0:
-            progress(0.8 * index / max(1, len(lines)))
-        found.append(_line_intervals(segment, tree, centres, reach, r_max))
+    found = []
+    for chunk in range(0, len(lines), _CHUNK):
+        if progress is not None:
+            progress(0.5 * chunk / max(1, len(lines)))
+        found.append(_line_intervals(lines[chunk:chunk + _CHUNK], centres, reach, r_max))
     if progress is not None:
-        progress(0.8)
-    found.append(_spline_intervals(trajectory, tree, centres, reach, r_max))
+        progress(0.5)
+    found.append(_spline_intervals(trajectory, centres, reach, r_max))
     poi = np.concatenate([f[0] for f in found])
     t_in = np.concatenate([f[1] for f in found])
     t_out = np.concatenate([f[2] for f in found])

@@ -83,6 +83,10 @@ ProgressCallback = Callable[[str, float], None]
 
 _FALLBACK_STEP = 0.7  # further slowdown factor after the fallback fractions
 _FALLBACK_FLOOR = 0.01  # slowest link, as a fraction of v_max
+#: A candidate is abandoned once its loop is sure to be this much longer than the best one's:
+#: the bound grows with the loop (about w K / f_s for the worst POI), and link crossings, the
+#: only other effect, never make up 10 %.
+_GIVE_UP = 1.1
 
 
 def _no_progress(stage: str, fraction: float) -> None:
@@ -238,6 +242,19 @@ class _Infeasible(Exception):
         self.failures = failures
 
 
+class _GiveUp(Exception):
+    """A candidate's loop is already longer than worth finishing (lower bound, s)."""
+
+
+def _turn(region: Region) -> float:
+    """Angle (rad, [0, pi]) between a region's entry and exit velocity."""
+    a, b = region.v_in, region.v_out
+    norm = float(np.linalg.norm(a) * np.linalg.norm(b))
+    if norm == 0.0:
+        return 0.0
+    return float(np.arccos(np.clip(float(a @ b) / norm, -1.0, 1.0)))
+
+
 class _RegionSolver:
     """Shortest feasible dwell per (region boundary state, observations), cached."""
 
@@ -268,17 +285,30 @@ class _RegionSolver:
         return (region.poi_id, float(region.v_in @ region.v_in),
                 float(region.v_out @ region.v_out), int(observations))
 
-    def dwells(self, regions: list[Region], observations: np.ndarray) -> list[RegionSolution]:
+    def dwells(self, regions: list[Region], observations: np.ndarray,
+               give_up: float = math.inf, travel: float = 0.0) -> list[RegionSolution]:
         """Shortest feasible dwell of every region for ``observations`` (visit order).
 
-        Raises _Infeasible listing every region that has none at its boundary speeds.
+        Raises _Infeasible listing every region that has none at its boundary speeds, and
+        _GiveUp as soon as ``travel`` plus the dwells found so far plus lower bounds of the
+        others exceed ``give_up`` seconds (regions with the sharpest turns are searched first,
+        their dwells are the longest).
         """
         keys = [self.key(r, d) for r, d in zip(regions, observations, strict=True)]
         missing = [k for k, key in enumerate(keys) if key not in self.cache]
         unique: dict[tuple, int] = {}
         for k in missing:
             unique.setdefault(keys[k], k)
-        jobs = list(unique.items())
+        jobs = sorted(unique.items(), key=lambda job: -_turn(regions[job[1]]))
+        loop_bound = travel
+        floor = {}
+        for k, (region, d) in enumerate(zip(regions, observations, strict=True)):
+            known = self.cache.get(keys[k])
+            if isinstance(known, RegionSolution):
+                floor[k] = known.duration
+            else:
+                floor[k] = duration_lower_bound(region, self.limits, int(d) / self.rate)
+            loop_bound += floor[k]
         start = time.perf_counter()
         tolerance, spacing = self.options.dwell_tolerance, self.options.knot_spacing
         rate = self.rate
@@ -296,10 +326,18 @@ class _RegionSolver:
             outcomes = pool.imap(_search, tasks, chunksize=chunk)
         else:
             outcomes = map(_search, tasks)
-        for done, ((key, _), outcome) in enumerate(zip(jobs, outcomes, strict=True), 1):
-            self._store(key, outcome)
-            self.progress("regions", done / len(jobs))
-        self.search_time += time.perf_counter() - start
+        try:
+            for done, ((key, k), outcome) in enumerate(zip(jobs, outcomes, strict=True), 1):
+                self._store(key, outcome)
+                self.progress("regions", done / len(jobs))
+                found = self.cache[key]
+                if isinstance(found, RegionSolution):
+                    loop_bound += found.duration - floor[k]
+                    floor[k] = found.duration
+                if loop_bound > give_up:
+                    raise _GiveUp(loop_bound)
+        finally:
+            self.search_time += time.perf_counter() - start
         failures = [(k, self.cache[key]) for k, key in enumerate(keys)
                     if isinstance(self.cache[key], InfeasibleRegion)]
         if failures:
@@ -428,11 +466,13 @@ def _max_observations(regions: list[Region], rate: float) -> np.ndarray:
 def _plan_at_speeds(
     problem: Problem, options: PlanOptions, geometry: TourGeometry, speeds: np.ndarray,
     pool: _Pool, report: ProgressCallback, chosen: dict[int, tuple[float, str]] | None = None,
+    give_up: float = math.inf,
 ) -> Plan:
     """One f-TOP plan with link k flown at ``speeds[k]`` m/s (slowed per link where needed).
 
     ``chosen``: regions whose size already made their links slower than the others (region
-    -> (speed, why)); reported with the slowdowns that infeasibility forces here.
+    -> (speed, why)); reported with the slowdowns that infeasibility forces here. Raises
+    _GiveUp when the loop is sure to exceed ``give_up`` seconds.
     """
     started = time.perf_counter()
     vehicle = problem.vehicle
@@ -465,7 +505,7 @@ def _plan_at_speeds(
         converged = False
         try:
             for _ in range(options.max_outer_iterations):
-                solutions = solver.dwells(regions, d)
+                solutions = solver.dwells(regions, d, give_up, travel)
                 dwell = np.array([s.duration for s in solutions])
                 t0 = time.perf_counter()
                 most = np.maximum(most, np.floor(dwell * rate + 1e-9).astype(np.int64))
@@ -479,7 +519,7 @@ def _plan_at_speeds(
                     converged = True
                     break
                 d = result.observations
-            solutions = solver.dwells(regions, d)
+            solutions = solver.dwells(regions, d, give_up, travel)
         except _Infeasible as infeasible:
             for k, error in infeasible.failures:
                 base = max(speeds[k - 1], speeds[k])
@@ -574,11 +614,13 @@ _Candidate = tuple[str, np.ndarray, dict[int, tuple[float, str]]]
 
 def _candidates(geometry: TourGeometry, problem: Problem, options: PlanOptions
                 ) -> list[_Candidate]:
-    """(label, link speeds, regions that made links slower) of every candidate plan."""
+    """(label, link speeds, regions that made links slower) of every candidate plan.
+
+    The turn-speed candidate comes first (when it differs from v_max somewhere: it usually
+    wins then, and the others can be abandoned early), then ``cruise_fractions`` in order.
+    """
     v_max, a_max = problem.vehicle.v_max, problem.vehicle.a_max
     found: list[_Candidate] = []
-    for fraction in options.cruise_fractions:
-        found.append((f"{fraction:g} v_max", np.full(geometry.n, fraction * v_max), {}))
     factor = options.turn_speed_factor
     if factor is not None:
         turn = turn_speeds(geometry, v_max, a_max, factor)
@@ -591,11 +633,11 @@ def _candidates(geometry: TourGeometry, problem: Problem, options: PlanOptions
                     f"a disc of radius {geometry.radii[k]:g} m: its links at "
                     f"{factor:g} sqrt(a_max r)"))
             found.append((f"turn speed {factor:g} sqrt(a_max r)", turn, chosen))
-    unique: list[_Candidate] = []
-    for candidate in found:
-        if not any(np.array_equal(candidate[1], other[1]) for other in unique):
-            unique.append(candidate)
-    return unique
+    for fraction in options.cruise_fractions:
+        speeds = np.full(geometry.n, fraction * v_max)
+        if not any(np.array_equal(speeds, other[1]) for other in found):
+            found.append((f"{fraction:g} v_max", speeds, {}))
+    return found
 
 
 def plan(
@@ -633,9 +675,16 @@ def plan(
     pool = _Pool(options.workers)
     try:
         for label, speeds, chosen in _candidates(geometry, problem, options):
+            give_up = math.inf
+            if best is not None:
+                give_up = _GIVE_UP * float(best.stats["unstretched_loop_time"])
             try:
                 candidate = _plan_at_speeds(problem, options, geometry, speeds, pool, report,
-                                            chosen)
+                                            chosen, give_up)
+            except _GiveUp as gave_up:
+                tried.append({"candidate": label, "cruise_speed": float(speeds.max()),
+                              "abandoned_at_loop_time": float(gave_up.args[0])})
+                continue
             except InfeasibleRegion as error:
                 failure = failure or error
                 tried.append({"candidate": label, "cruise_speed": float(speeds.max()),

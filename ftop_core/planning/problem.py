@@ -311,15 +311,16 @@ def _poi(raw: Any, index: int) -> Poi:
 def _check_overlaps(pois: Sequence[Poi]) -> None:
     """Regions are discs in x-y; two may touch but not overlap (Sec. 6.1).
 
-    Near-linear: only pairs closer than twice the largest radius are compared (k-d tree).
+    Near-linear: only pairs closer than twice the largest radius are compared
+    (:func:`.spatial.pairs_within`).
     """
     if len(pois) < 2:
         return
-    from scipy.spatial import cKDTree  # lazy: only problems that are checked need it
+    from .spatial import pairs_within
 
     xy = np.array([p.position[:2] for p in pois], dtype=float)
     radii = np.array([p.radius for p in pois], dtype=float)
-    pairs = cKDTree(xy).query_pairs(2.0 * float(radii.max()), output_type="ndarray")
+    pairs = pairs_within(xy, 2.0 * float(radii.max()))
     if pairs.size == 0:
         return
     i, j = pairs[:, 0], pairs[:, 1]

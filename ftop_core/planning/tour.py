@@ -34,7 +34,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from .spatial import DENSE_MAX, nearest
 
 __all__ = [
     "TourGeometry",
@@ -179,6 +180,16 @@ def _nearest_neighbour(pts: np.ndarray) -> list[int]:
     tour = [0]
     visited[0] = True
     cur = 0
+    if n <= DENSE_MAX:  # a dense row per step is cheaper than building trees
+        for _ in range(n - 1):
+            diff = pts - pts[cur]
+            row = np.where(visited, np.inf, np.sqrt(np.einsum("ij,ij->i", diff, diff)))
+            cur = int(np.argmin(row))
+            visited[cur] = True
+            tour.append(cur)
+        return tour
+    from scipy.spatial import cKDTree
+
     alive = np.arange(1, n)
     tree = cKDTree(pts[alive]) if alive.size else None
     stale = 0  # visited nodes still in the tree
@@ -509,13 +520,7 @@ def visit_order(
     if n <= 3:
         return np.arange(n, dtype=np.intp)
     k = min(neighbours, n - 1)
-    _, near = cKDTree(pts).query(pts, k=k + 1)
-    near = np.asarray(near, dtype=np.intp).reshape(n, k + 1)
-    own = near == np.arange(n)[:, None]
-    # drop each node itself (the first column unless duplicates tie with it)
-    keep = ~own
-    keep[np.flatnonzero(keep.sum(axis=1) > k), -1] = False
-    near = near[keep].reshape(n, k)
+    near = nearest(pts, k)
     diff = pts[near] - pts[:, None, :]
     near_d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     order = np.argsort(near_d, axis=1, kind="stable")
