@@ -48,6 +48,9 @@ __all__ = [
 
 #: Largest instance accepted by :func:`exact_tour` (Held-Karp is O(2^N N^2)).
 EXACT_MAX_N = 13
+#: Up to this many POIs the local search looks distances up in a matrix (faster; at most
+#: ~50 MB as Python floats); above, it computes them from the coordinates (memory O(N)).
+MATRIX_MAX = 1200
 
 
 # ----------------------------------------------------------------------------------------------
@@ -227,8 +230,13 @@ class _LocalSearch:
     """
 
     def __init__(self, pts: np.ndarray, neigh: list[list[int]], neigh_d: list[list[float]],
-                 tour: list[int], eps: float):
+                 tour: list[int], eps: float, matrix: np.ndarray | None = None):
         self.n = len(tour)
+        # small tours: distances looked up in a matrix (faster than computing them)
+        if matrix is not None:
+            self.d = matrix.tolist()
+            self._try_two_opt = self._two_opt_matrix  # type: ignore[method-assign]
+            self._try_or_opt = self._or_opt_matrix  # type: ignore[method-assign]
         xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
         sqrt = math.sqrt
 
@@ -431,6 +439,87 @@ class _LocalSearch:
                                 return True
         return False
 
+    def _two_opt_matrix(self, a: int) -> bool:
+        """As :meth:`_try_two_opt`, with distances from the matrix (small tours)."""
+        n, t, pos, d, eps = self.n, self.t, self.pos, self.d, self.eps
+        da = d[a]
+        pa_ = pos[a]
+        # successor direction: (a, sa), (c, sc) -> (a, c), (sa, sc)
+        sa = t[(pa_ + 1) % n]
+        d_a_sa = da[sa]
+        for c in self.neigh[a]:
+            dac = da[c]
+            if dac >= d_a_sa - eps:
+                break
+            sc = t[(pos[c] + 1) % n]
+            if c == sa or sc == a:
+                continue
+            delta = dac + d[sa][sc] - d_a_sa - d[c][sc]
+            if delta < -eps:
+                self._reverse(pos[sa], pos[c])
+                self.length += delta
+                self.push(a, sa, c, sc)
+                return True
+        # predecessor direction: (pa, a), (pc, c) -> (a, c), (pa, pc)
+        pa = t[pa_ - 1]
+        d_a_pa = da[pa]
+        for c in self.neigh[a]:
+            dac = da[c]
+            if dac >= d_a_pa - eps:
+                break
+            pc = t[pos[c] - 1]
+            if c == pa or pc == a:
+                continue
+            delta = dac + d[pa][pc] - d_a_pa - d[c][pc]
+            if delta < -eps:
+                self._reverse(pos[c], pos[pa])
+                self.length += delta
+                self.push(a, pa, c, pc)
+                return True
+        return False
+
+    def _or_opt_matrix(self, a: int) -> bool:
+        """As :meth:`_try_or_opt`, with distances from the matrix (small tours)."""
+        n, t, pos, d, eps = self.n, self.t, self.pos, self.d, self.eps
+        for seg_len in (1, 2, 3):
+            if n < seg_len + 3:
+                break
+            starts = (pos[a],) if seg_len == 1 else (pos[a], (pos[a] - seg_len + 1) % n)
+            for start in starts:
+                f = t[start]
+                last = t[(start + seg_len - 1) % n]
+                p = t[start - 1]
+                nx = t[(start + seg_len) % n]
+                gain = d[p][f] + d[last][nx] - d[p][nx]  # saved by removing the segment
+                if gain <= eps:
+                    continue
+                for x, other in ((f, last), (last, f)):
+                    dx = d[x]
+                    for c in self.neigh[x]:
+                        dxc = dx[c]
+                        if dxc >= gain:
+                            break
+                        pc_ = pos[c]
+                        if (pc_ - start) % n < seg_len:
+                            continue  # c inside the segment
+                        sc = t[(pc_ + 1) % n]
+                        prc = t[pc_ - 1]
+                        for e in (sc, prc):
+                            if (pos[e] - start) % n < seg_len:
+                                continue
+                            delta = dxc + d[other][e] - d[c][e] - gain
+                            if delta < -eps:
+                                # final order: c, x..other, sc   or   prc, other..x, c
+                                if e == sc:
+                                    after, head = c, x
+                                else:
+                                    after, head = prc, other
+                                self._move_segment(start, seg_len, after, head != f)
+                                self.length += delta
+                                self.push(p, nx, f, last, c, e)
+                                return True
+        return False
+
     def run(self) -> None:
         """Apply improving moves until no queued node yields one (a local optimum)."""
         queue, queued = self.queue, self.queued
@@ -529,7 +618,8 @@ def visit_order(
     extent = float(np.max(np.ptp(pts, axis=0)))
     eps = 1e-10 * max(1.0, extent)
 
-    ls = _LocalSearch(pts, near.tolist(), near_d.tolist(), _nearest_neighbour(pts), eps)
+    matrix = _distance_matrix(pts) if n <= MATRIX_MAX else None
+    ls = _LocalSearch(pts, near.tolist(), near_d.tolist(), _nearest_neighbour(pts), eps, matrix)
     ls.push(*range(n))
     ls.run()
 
