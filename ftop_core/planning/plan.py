@@ -188,14 +188,17 @@ def _regions(problem: Problem, geometry: TourGeometry, speeds: np.ndarray) -> li
 # Region searches (cached, optionally in worker processes)
 # ----------------------------------------------------------------------------------------------
 
-_Task = tuple[Region, Limits, float, float, float, float]  # region, limits, t_min, tol, ...
+# region, limits, t_min, tolerance, t_max, knot spacing, guess
+_Task = tuple[Region, Limits, float, float, float, float, tuple[float, float] | None]
+_SKELETON = 6  # one region in this many (by turn) is searched without a guess
 
 
 def _search(task: _Task) -> tuple[DwellResult | None, InfeasibleRegion | None]:
-    region, limits, t_min, tolerance, t_max, knot_spacing = task
+    region, limits, t_min, tolerance, t_max, knot_spacing, guess = task
     try:
         return shortest_feasible_dwell(region, limits, t_min=t_min, rel_tol=tolerance,
-                                       t_max=t_max, knot_spacing=knot_spacing), None
+                                       t_max=t_max, knot_spacing=knot_spacing,
+                                       guess=guess), None
     except InfeasibleRegion as error:
         return None, error
 
@@ -246,6 +249,12 @@ class _GiveUp(Exception):
     """A candidate's loop is already longer than worth finishing (lower bound, s)."""
 
 
+def _shape(region: Region, t_min: float) -> tuple:
+    """Regions with equal shapes differ only by their turn (and a rotation)."""
+    return (region.radius, round(float(region.v_in @ region.v_in), 9),
+            round(float(region.v_out @ region.v_out), 9), t_min)
+
+
 def _turn(region: Region) -> float:
     """Angle (rad, [0, pi]) between a region's entry and exit velocity."""
     a, b = region.v_in, region.v_out
@@ -263,6 +272,8 @@ class _RegionSolver:
         self.limits, self.rate, self.options, self.pool = limits, rate, options, pool
         self.progress = progress
         self.cache: dict[tuple, RegionSolution | InfeasibleRegion] = {}
+        # shape -> (turn, shortest dwell, margin exponent) of solved regions (for guesses)
+        self.history: dict[tuple, list[tuple[float, float, float]]] = {}
         self.solves = 0
         self.solver_time = 0.0
         self.search_time = 0.0
@@ -313,29 +324,54 @@ class _RegionSolver:
         tolerance, spacing = self.options.dwell_tolerance, self.options.knot_spacing
         rate = self.rate
 
-        def task(k: int) -> _Task:
-            t_min = int(observations[k]) / rate
-            return (regions[k], self.limits, t_min, tolerance,
-                    self.t_max(regions[k], t_min), spacing)
+        def t_min(k: int) -> float:
+            return int(observations[k]) / rate
 
+        def task(k: int, guided: bool) -> _Task:
+            guess = self._guess(regions[k], t_min(k)) if guided else None
+            return (regions[k], self.limits, t_min(k), tolerance,
+                    self.t_max(regions[k], t_min(k)), spacing, guess)
+
+        # Regions of one shape (radius, boundary speeds, t_min) differ by their turn only and
+        # their answers vary smoothly with it: a skeleton spread over the turns is searched
+        # from the lower bound, the others start from a neighbour's answer and exponent.
+        shapes: dict[tuple, list[int]] = {}
+        for _, k in jobs:
+            shapes.setdefault(_shape(regions[k], t_min(k)), []).append(k)
+        skeleton: list[int] = []
+        rest: list[int] = []
+        for shape, members in shapes.items():
+            if len(self.history.get(shape, ())) >= 3:
+                rest += members
+                continue
+            members = sorted(members, key=lambda k: _turn(regions[k]))
+            picked = set(range(0, len(members), _SKELETON)) | {len(members) - 1}
+            skeleton += [m for i, m in enumerate(members) if i in picked]
+            rest += [m for i, m in enumerate(members) if i not in picked]
+        order = {k: i for i, (_, k) in enumerate(jobs)}  # sharpest turns first (give_up)
+        skeleton.sort(key=order.__getitem__)
+        rest.sort(key=order.__getitem__)
         self.progress("regions", 0.0)
-        pool = self.pool.get(len(jobs)) if len(jobs) >= 16 else None
-        tasks = [task(k) for _, k in jobs]
-        if pool is not None:
-            chunk = max(1, min(8, len(jobs) // (8 * self.pool.size)))
-            outcomes = pool.imap(_search, tasks, chunksize=chunk)
-        else:
-            outcomes = map(_search, tasks)
+        done = 0
         try:
-            for done, ((key, k), outcome) in enumerate(zip(jobs, outcomes, strict=True), 1):
-                self._store(key, outcome)
-                self.progress("regions", done / len(jobs))
-                found = self.cache[key]
-                if isinstance(found, RegionSolution):
-                    loop_bound += found.duration - floor[k]
-                    floor[k] = found.duration
-                if loop_bound > give_up:
-                    raise _GiveUp(loop_bound)
+            for batch, guided in ((skeleton, False), (rest, True)):
+                pool = self.pool.get(len(jobs)) if len(jobs) >= 16 and len(batch) >= 4 else None
+                if pool is not None:
+                    chunk = max(1, min(8, len(batch) // (8 * self.pool.size)))
+                    outcomes = pool.imap(_search, [task(k, guided) for k in batch],
+                                         chunksize=chunk)
+                else:  # lazily: every answer improves the next guesses
+                    outcomes = (_search(task(k, guided)) for k in batch)
+                for k, outcome in zip(batch, outcomes, strict=True):
+                    self._store(keys[k], outcome, regions[k], t_min(k))
+                    done += 1
+                    self.progress("regions", done / len(jobs))
+                    found = self.cache[keys[k]]
+                    if isinstance(found, RegionSolution):
+                        loop_bound += found.duration - floor[k]
+                        floor[k] = found.duration
+                    if loop_bound > give_up:
+                        raise _GiveUp(loop_bound)
         finally:
             self.search_time += time.perf_counter() - start
         failures = [(k, self.cache[key]) for k, key in enumerate(keys)
@@ -344,8 +380,29 @@ class _RegionSolver:
             raise _Infeasible(failures)  # type: ignore[arg-type]
         return [self.cache[key] for key in keys]  # type: ignore[misc]
 
-    def _store(self, key: tuple, outcome: tuple[DwellResult | None, InfeasibleRegion | None]
-               ) -> None:
+    def _guess(self, region: Region, t_min: float) -> tuple[float, float] | None:
+        """(answer, exponent) from the solved regions of this shape with the nearest turns."""
+        solved = self.history.get(_shape(region, t_min))
+        if not solved:
+            return None
+        turn = _turn(region)
+        below = [item for item in solved if item[0] <= turn]
+        above = [item for item in solved if item[0] > turn]
+        left = max(below, default=None)
+        right = min(above, default=None)
+        near = [item for item in (left, right) if item is not None and abs(item[0] - turn) < 0.3]
+        if not near:
+            return None
+        if len(near) == 2 and right is not None and left is not None and right[0] > left[0]:
+            weight = (turn - left[0]) / (right[0] - left[0])
+            answer = left[1] + weight * (right[1] - left[1])
+        else:
+            answer = near[0][1]
+        exponents = [item[2] for item in near if math.isfinite(item[2])]
+        return answer, (sum(exponents) / len(exponents) if exponents else 1.0)
+
+    def _store(self, key: tuple, outcome: tuple[DwellResult | None, InfeasibleRegion | None],
+               region: Region, t_min: float) -> None:
         result, error = outcome
         if result is None:
             assert error is not None
@@ -354,6 +411,9 @@ class _RegionSolver:
         self.solves += result.n_solves
         self.solver_time += result.solver_time_s
         self.cache[key] = result.solution
+        if result.solution.duration > result.lower_bound * (1.0 + 1e-6):  # not at a bound
+            self.history.setdefault(_shape(region, t_min), []).append(
+                (_turn(region), result.solution.duration, result.exponent))
 
     def stretched(self, region: Region, duration: float) -> RegionSolution:
         start = time.perf_counter()

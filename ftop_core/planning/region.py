@@ -175,6 +175,7 @@ class DwellResult:
     solver_time_s: float
     lower_bound: float = float("nan")
     trace: tuple[tuple[float, str], ...] = field(default=(), repr=False)
+    exponent: float = float("nan")  # p of the margin s ~ T^-p near the answer, if measured
 
 
 #: Knot-interval counts used (about 10 % apart above 14): every count is rounded up to one of
@@ -720,6 +721,7 @@ def shortest_feasible_dwell(
     rel_tol: float = 0.005,
     t_max: float = 30.0,
     knot_spacing: float = 0.1,
+    guess: tuple[float, float] | None = None,
 ) -> DwellResult:
     """Shortest feasible in-region duration ``T >= t_min`` [s] and its trajectory.
 
@@ -741,10 +743,13 @@ def shortest_feasible_dwell(
        margin SOCP's own trajectory if that fails; that trajectory itself when its margin is
        within 5 % of the limits, where the feasible set is small and both nearly coincide).
 
-    Typically 3-5 SOCPs per region instead of a fixed-step scan. Feasible islands skipped by
-    a step can be missed. A numerical failure counts as infeasible.
-    ``trace`` lists ``(T, "solved" | "infeasible" | ...)`` of every SOCP (margin SOCPs by
-    ``s <= 1``). If no ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
+    ``guess = (T, p)`` (e.g. from a solved region of the same size and speeds with a similar
+    turn: its answer and margin exponent ``s ~ T^-p``) starts the search at ``T`` instead of the
+    lower bound and steps with ``p``: about 3 SOCPs instead of 4-5; islands below the guess
+    are not looked for. Feasible islands skipped by a step can be missed. A numerical failure
+    counts as infeasible. ``trace`` lists ``(T, "solved" | "infeasible" | ...)`` of every SOCP
+    (margin SOCPs by ``s <= 1``). If no ``T <= t_max`` is feasible, raises
+    :class:`InfeasibleRegion`.
     """
     if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
         raise ValueError("need growth > 1 and 0 < rel_tol < 1")
@@ -775,17 +780,29 @@ def shortest_feasible_dwell(
         return result
 
     def done(solution: RegionSolution) -> DwellResult:
-        return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace))
+        exponent = float("nan")
+        if (lo is not None and hi is not None and math.isfinite(lo[1]) and hi[1] > 0.0
+                and lo[1] > hi[1]):
+            exponent = math.log(lo[1] / hi[1]) / math.log(hi[0] / lo[0])
+        return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace), exponent)
+
+    lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
+    hi: tuple[float, float, RegionSolution] | None = None  # smallest feasible trial
 
     if t_min >= physical:
         first = exact(t_lb)
         if first.feasible:
             return done(first)
-    lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
     previous: tuple[float, float] | None = None  # the infeasible trial before it
-    hi: tuple[float, float, RegionSolution] | None = None  # smallest feasible trial
     blind = 2.0 * rel_tol  # step where no margin guides it; doubles while none does
     duration = t_lb
+    prior = 1.0  # s ~ T^-p; p = 1 overshoots a time-scaled path's p = 2
+    guided = False
+    if guess is not None and guess[0] > t_lb * (1.0 + rel_tol) and t_min < physical:
+        duration = min(guess[0] * (1.0 + 0.4 * rel_tol), t_max)
+        if math.isfinite(guess[1]):
+            prior = min(max(guess[1], 0.3), 2.0)
+        guided = True
     # bracket phase (regula falsi on log s against log T, Illinois-weighted, safeguarded)
     weights = [1.0, 1.0]  # Illinois factors of log s at the low and high end
     last_side = 0
@@ -798,6 +815,12 @@ def shortest_feasible_dwell(
         else:
             previous, lo = lo, (duration, result.scale)
             side = -1
+        if guided and hi is not None and lo is None and hi[0] > t_lb * (1.0 + rel_tol):
+            # feasible at the guess: step down to just below the root s = 1
+            root = hi[0] * hi[1] ** (1.0 / prior) if hi[1] > 0.0 else t_lb
+            duration = max(t_lb, min(root * (1.0 - 0.45 * rel_tol),
+                                     hi[0] * (1.0 - 0.95 * rel_tol)))
+            continue
         if hi is not None and (lo is None or hi[0] - lo[0] <= rel_tol * hi[0]):
             break
         if hi is None:
@@ -808,11 +831,12 @@ def shortest_feasible_dwell(
                 step = 1.0 + blind  # even unlimited acceleration cannot do it: small steps
                 blind = min(2.0 * blind, growth - 1.0)
             else:
-                exponent = 1.0  # s ~ T^-p; p = 1 overshoots a time-scaled path's p = 2
+                exponent = prior
                 if previous is not None and math.isfinite(previous[1]) and previous[1] > lo[1]:
                     exponent = math.log(previous[1] / lo[1]) / math.log(lo[0] / previous[0])
                     exponent = min(max(exponent, 0.1), 2.0)
-                step = max(lo[1] ** (1.0 / exponent) * (1.0 + 2.0 * rel_tol), 1.0 + rel_tol)
+                aim = 0.45 if guided else 2.0  # a guided search aims just above the root
+                step = max(lo[1] ** (1.0 / exponent) * (1.0 + aim * rel_tol), 1.0 + 0.5 * rel_tol)
                 step = min(step, growth)
             duration = min(lo[0] * step, t_max)
             continue
