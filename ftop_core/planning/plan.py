@@ -355,13 +355,15 @@ class _RegionSolver:
         done = 0
         try:
             for batch, guided in ((skeleton, False), (rest, True)):
+                # the guesses of a batch come from what was solved before it, so the plan is
+                # the same with any number of worker processes
+                tasks = [task(k, guided) for k in batch]
                 pool = self.pool.get(len(jobs)) if len(jobs) >= 16 and len(batch) >= 4 else None
                 if pool is not None:
                     chunk = max(1, min(8, len(batch) // (8 * self.pool.size)))
-                    outcomes = pool.imap(_search, [task(k, guided) for k in batch],
-                                         chunksize=chunk)
-                else:  # lazily: every answer improves the next guesses
-                    outcomes = (_search(task(k, guided)) for k in batch)
+                    outcomes = pool.imap(_search, tasks, chunksize=chunk)
+                else:
+                    outcomes = map(_search, tasks)
                 for k, outcome in zip(batch, outcomes, strict=True):
                     self._store(keys[k], outcome, regions[k], t_min(k))
                     done += 1
