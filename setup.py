@@ -27,6 +27,8 @@ setup(
     ],
     # Runtime dependencies come from package.xml (rosdep) or requirements.txt (pip).
     install_requires=["setuptools"],
+    # `pip install ftop_ros[dask]`: `ftop experiment --scheduler ADDRESS` on a Dask cluster
+    extras_require={"dask": ["dask>=2024.1", "distributed>=2024.1"]},
     zip_safe=True,
     maintainer="ftop maintainers",
     maintainer_email="ftop@example.com",

@@ -258,9 +258,9 @@ def test_parallel_region_search_gives_the_same_plan():
     assert parallel.loop_time == serial.loop_time
     np.testing.assert_array_equal(parallel.observations, serial.observations)
     t = np.linspace(0, serial.loop_time, 3001)
-    # the same SOCPs; only round-off differs (the reused solver workspace is not bit-identical)
-    np.testing.assert_allclose(parallel.trajectory.sample(t).position,
-                               serial.trajectory.sample(t).position, atol=1e-6)
+    # the same SOCPs, solved bit for bit alike (no equilibration carried between solves)
+    np.testing.assert_array_equal(parallel.trajectory.sample(t).position,
+                                  serial.trajectory.sample(t).position)
 
 
 def test_progress_reports_stages_in_order_with_fractions_in_range():

@@ -2,8 +2,9 @@
 
 - ``ftop simulate problem.yaml plan.json [--duration 1200] -o flight.json [--plot flight.png]``
   flies the plan (:func:`ftop_core.simulation.simulate.simulate_plan`) and writes the metrics.
-- ``ftop experiment table1 [--trials 10] [--pois 80] [--jobs N] [--quick] -o results/`` runs the
-  paper's evaluation (:func:`ftop_core.evaluation.experiments.run_table1`).
+- ``ftop experiment table1 [--trials 10] [--pois 80] [--jobs N] [--scheduler ADDRESS]
+  [--quick] -o results/`` runs the paper's evaluation
+  (:func:`ftop_core.evaluation.experiments.run_table1`), locally or on a Dask cluster.
 
 Handlers return exit codes; bad input raises ``ftop_core.cli.CommandError`` (one-line error,
 exit status 2) -- a corrupt or foreign plan file included.
@@ -113,7 +114,14 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         "trials": args.trials, "pois": args.pois, "duration": args.duration,
         "speeds": args.speeds, "methods": args.methods, "size": args.size,
         "first_seed": args.seed, "jobs": args.jobs, "dt": args.dt,
+        "scheduler": args.scheduler,
     }
+    if args.scheduler:
+        try:
+            import distributed  # noqa: F401 (only to say early what is missing)
+        except ImportError:
+            raise _command_error(
+                "--scheduler needs Dask distributed: pip install 'ftop_ros[dask]'") from None
     if args.quick:
         settings = ExperimentSettings.quick(**overrides)
     else:
@@ -161,6 +169,10 @@ def register(subparsers: Any) -> None:
                             help="worker processes for planning and flying (default 1)")
     experiment.add_argument("--dt", type=_positive_float, default=None,
                             help="integration step, s (default 0.002)")
+    experiment.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="run plans and flights on this Dask distributed scheduler (e.g. "
+             "tcp://10.0.0.5:8786; optional dependency: pip install 'ftop_ros[dask]')")
     experiment.add_argument("--quick", action="store_true",
                             help="a small sweep (seconds), for tests")
     experiment.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -9,7 +9,11 @@
    v_max 10..18 with a_max 17.3 and 19.2 m/s^2 (:func:`ftop_core.planning.plan.plan`); on
    request (``--methods ...,ftop_cruise``) also f-TOP with the cruise-speed search (links
    flown at 1, 0.9, 0.8 or 0.7 v_max, the best bound wins). A planner failure is recorded in
-   the row and never stops the sweep. ``--jobs`` plans in parallel (multiprocessing).
+   the row and never stops the sweep. ``--jobs`` plans in parallel (multiprocessing), or
+   ``--scheduler ADDRESS`` on an existing Dask distributed cluster (the optional ``dask``
+   extra): every plan is a task, and the flights are ``--jobs`` batches (default: one per
+   worker thread of the cluster). The results are the same as those of a local run with the
+   same ``--jobs``: the same plans and the same flight batches.
 3. Flights: all plans are flown for ``duration`` seconds (20 min) in ``jobs`` batches, each a
    single vectorised :func:`ftop_core.simulation.simulate.simulate_batch` in its own process.
 4. Outputs in the output directory: ``results.csv`` (one row per flight), ``table1.md`` (the
@@ -110,6 +114,7 @@ class ExperimentSettings:
     first_seed: int = 0
     dt: float = 0.002
     jobs: int = 1
+    scheduler: str | None = None  # address of a Dask distributed scheduler, e.g. tcp://h:8786
 
     @classmethod
     def quick(cls, **overrides: Any) -> ExperimentSettings:
@@ -214,6 +219,25 @@ class _Progress:
             self.stream.flush()
 
 
+def dask_client(address: str) -> Any:
+    """A ``distributed.Client`` connected to the scheduler at ``address``.
+
+    Raises ImportError (with how to install it) when Dask is missing and OSError when the
+    scheduler cannot be reached within Dask's connect timeout (``distributed.comm.timeouts.
+    connect``, 30 s unless configured, e.g. ``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s``).
+    """
+    try:
+        from distributed import Client
+    except ImportError as error:
+        raise ImportError(
+            "--scheduler needs Dask distributed: pip install 'ftop_ros[dask]' "
+            "(or dask[distributed])") from error
+    try:
+        return Client(address, set_as_default=False)
+    except (OSError, TimeoutError) as error:
+        raise OSError(f"cannot reach the Dask scheduler at {address}: {error}") from error
+
+
 def _batches(specs: list[FlightSpec], jobs: int) -> list[list[int]]:
     """Split flights into ``jobs`` batches of similar work (round-robin by duration)."""
     order = sorted(range(len(specs)), key=lambda i: -specs[i].duration)
@@ -238,11 +262,29 @@ def run_table1(
     rows = table1_rows(settings.speeds, methods)
     tasks = [(settings, trial, row) for trial in range(settings.trials) for row in rows]
     jobs = max(1, int(settings.jobs))
+    client = dask_client(settings.scheduler) if settings.scheduler else None
+    try:
+        return _run(out, settings, rows, tasks, jobs, client, progress, say, started)
+    finally:
+        if client is not None:
+            client.close()
 
+
+def _run(out: Path, settings: ExperimentSettings, rows: list[Row], tasks: list, jobs: int,
+         client: Any, progress: bool, say: Callable[[str], None], started: float) -> dict:
     # -- planning
     bar = _Progress("planning", len(tasks), enabled=progress)
     planned: list[tuple[int, Row, Plan | None, str, float]] = []
-    if jobs == 1:
+    if client is not None:
+        from distributed import as_completed
+
+        if settings.jobs <= 1:  # flight batches: one per worker thread of the cluster
+            jobs = max(1, sum(client.nthreads().values()))
+        futures = client.map(_plan_task, tasks, pure=False)
+        for future in as_completed(futures, loop=client.loop):
+            planned.append(future.result())
+            bar.advance(1, f"{len(planned)}/{len(tasks)} plans")
+    elif jobs == 1:
         for task in tasks:
             planned.append(_plan_task(task))
             bar.advance(1, f"{len(planned)}/{len(tasks)} plans")
@@ -274,7 +316,18 @@ def run_table1(
     metrics: list[dict | None] = [None] * len(planned)
     note = f"{len(specs)} flights x {settings.duration:g} s in {len(groups)} batch(es)"
     bar.draw(note)
-    if groups:
+    if groups and client is not None:
+        batch_futures = client.map(
+            _simulate_task, [([specs[i] for i in group], settings.dt, w)
+                             for w, group in enumerate(groups)], pure=False)
+        for future in batch_futures:
+            future.result()
+            bar.advance(settings.duration, note)
+        batch_metrics = [future.result() for future in batch_futures]
+        for group, group_metrics in zip(groups, batch_metrics, strict=True):
+            for index, flight in zip(group, group_metrics, strict=True):
+                metrics[owners[index]] = flight
+    elif groups:
         if jobs == 1 or len(groups) == 1:
             def report(seconds: float, _last: list[float] = [0.0]) -> None:  # noqa: B006
                 bar.advance(seconds - _last[0], note)
@@ -345,7 +398,8 @@ def _command_line(settings: ExperimentSettings) -> str:
             + (f" --speeds {','.join(f'{v:g}' for v in settings.speeds)}"
                if tuple(settings.speeds) != SPEEDS else "")
             + (f" --methods {','.join(settings.methods)}"
-               if tuple(settings.methods) != (*BASELINE_METHODS, "ftop") else ""))
+               if tuple(settings.methods) != (*BASELINE_METHODS, "ftop") else "")
+            + (f" --scheduler {settings.scheduler}" if settings.scheduler else ""))
 
 
 CSV_FIELDS = [

@@ -79,10 +79,14 @@ def _region_settings() -> object:
 
     Feasibility about as tight as the project's default (every answer is verified anyway),
     the duality gap looser (1e-6): the search decides feasibility and needs no optimum to
-    eight digits; this saves about 15 % of the interior-point iterations.
+    eight digits; this saves about 15 % of the interior-point iterations. No equilibration:
+    the problem is scaled by construction (every cone reads ``|y| <= 1``), and Clarabel keeps
+    the first problem's equilibration through data updates, so with it a solution would
+    depend on what the cached solver solved before (plans would differ in the last digits
+    between processes and runs).
     """
-    return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-8,
-                            tol_infeas_abs=1e-7, tol_infeas_rel=1e-7)
+    return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-9,
+                            tol_infeas_abs=1e-7, tol_infeas_rel=1e-7, equilibrate_enable=False)
 MAX_INTERVALS = 2000  # knot intervals allowed when the geometry needs more than knot_count
 
 
