@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -213,6 +214,11 @@ def _worker_count(requested: int | None, tasks: int) -> int:
     return max(1, min(os.cpu_count() or 1, 4, tasks // 8))
 
 
+def _quiet_worker() -> None:
+    """Pool workers leave Ctrl-C to the planning process (it terminates them, no tracebacks)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _Pool:
     """A process pool made on first use and kept for the whole plan() call (then closed)."""
 
@@ -226,7 +232,8 @@ class _Pool:
             workers = _worker_count(self.requested, tasks)
             if workers <= 1:
                 return None
-            self.pool = multiprocessing.get_context("fork").Pool(workers)
+            self.pool = multiprocessing.get_context("fork").Pool(
+                workers, initializer=_quiet_worker)
             self.size = workers
         return self.pool
 
