@@ -520,15 +520,22 @@ class _LocalSearch:
                                 return True
         return False
 
-    def run(self) -> None:
-        """Apply improving moves until no queued node yields one (a local optimum)."""
+    def run(self, tick: Callable[[], None] | None = None) -> None:
+        """Apply improving moves until no queued node yields one (a local optimum).
+
+        ``tick`` (no arguments) is called every 2000 examined nodes (it may raise).
+        """
         queue, queued = self.queue, self.queued
         two_opt, or_opt = self._try_two_opt, self._try_or_opt
+        examined = 0
         while queue:
             a = queue.popleft()
             queued[a] = False
             if not two_opt(a):
                 or_opt(a)
+            examined += 1
+            if tick is not None and examined % 2000 == 0:
+                tick()
 
     # -- perturbation --------------------------------------------------------------------------
 
@@ -621,7 +628,7 @@ def visit_order(
     matrix = _distance_matrix(pts) if n <= MATRIX_MAX else None
     ls = _LocalSearch(pts, near.tolist(), near_d.tolist(), _nearest_neighbour(pts), eps, matrix)
     ls.push(*range(n))
-    ls.run()
+    ls.run(None if progress is None else lambda: progress(0.0))
 
     n_kicks = max(int(min_kicks), int(round(kicks_per_node * n)))
     if max_kicks is not None:
