@@ -64,8 +64,8 @@ from .region import (
     RegionSolution,
     duration_lower_bound,
     dwell_impossible_reason,
+    feasible_trajectory,
     shortest_feasible_dwell,
-    solve_region,
     stopping,
 )
 from .tour import TourGeometry, tour_geometry, visit_order
@@ -426,8 +426,8 @@ class _RegionSolver:
 
     def stretched(self, region: Region, duration: float) -> RegionSolution:
         start = time.perf_counter()
-        solution = solve_region(region, self.limits, duration,
-                                knot_spacing=self.options.knot_spacing)
+        solution = feasible_trajectory(region, self.limits, duration,
+                                       knot_spacing=self.options.knot_spacing)
         self.search_time += time.perf_counter() - start
         self.solves += 1
         self.solver_time += solution.solve_time_s

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -66,6 +66,7 @@ __all__ = [
     "RegionSolution",
     "boundary_control_points",
     "duration_lower_bound",
+    "feasible_trajectory",
     "knot_count",
     "shortest_feasible_dwell",
     "solve_region",
@@ -584,6 +585,23 @@ def solve_region(
     )
 
 
+def feasible_trajectory(region: Region, limits: Limits, duration: float, *,
+                        knot_spacing: float = 0.1) -> RegionSolution:
+    """:func:`solve_region`, or the margin SOCP's trajectory when that fails numerically.
+
+    Near the edge of feasibility (or with many knots) the minimum-jerk SOCP can stall where
+    the minimum-acceleration one (:func:`_margin`) still certifies a feasible trajectory.
+    """
+    solution = solve_region(region, limits, duration, knot_spacing=knot_spacing)
+    if solution.feasible or solution.status is SocpStatus.INFEASIBLE and solution.iterations == 0:
+        return solution
+    fallback = _margin(region, limits, duration, default_intervals(region, duration, knot_spacing))
+    if fallback.solution is not None:
+        return replace(fallback.solution, solve_time_s=solution.solve_time_s
+                       + fallback.solve_time_s)
+    return solution
+
+
 def _control_points(setup: _Setup, x: np.ndarray, region: Region) -> np.ndarray:
     free = x[setup.tpl.p_cols].reshape(-1, 2)
     return np.concatenate([setup.first, free * region.radius + region.centre, setup.last])
@@ -692,14 +710,16 @@ def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str
     acceleration and jerk along u are within the limits too): with speed s along u, the
     vehicle travels at least :func:`stopping` distance before its speed along u reaches zero,
     and at least the distance of the hardest braking (``s T - a_max T^2 / 2`` without a jerk
-    limit) in ``T``. Both must fit in the disc's extent along u. The same holds backwards in
+    limit) in ``T``. Both must fit in the disc's extent along u; when the other end's velocity
+    has no positive component along u (a turn of 90 degrees or more) the speed along u must
+    reach zero inside, so the stopping distance alone must fit. The same holds backwards in
     time for the exit. Any duration is at least :func:`duration_lower_bound` (e.g. the turn
     ``|v_out - v_in| / a``).
     """
     a = limits.a_max
     t_min = duration_lower_bound(region, limits, t_min)
-    for point, velocity, when in ((region.p_in, region.v_in, "entering"),
-                                  (region.p_out, -region.v_out, "leaving")):
+    for point, velocity, other, when in ((region.p_in, region.v_in, region.v_out, "entering"),
+                                         (region.p_out, -region.v_out, -region.v_in, "leaving")):
         speed = float(np.linalg.norm(velocity))
         if speed == 0.0:
             continue
@@ -707,12 +727,17 @@ def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str
         braking, _ = stopping(speed, limits)
         if braking <= reach * (1.0 + 1e-9):
             continue
-        if _hardest_braking_distance(speed, limits, t_min) <= reach * (1.0 + 1e-9):
+        # passing through without stopping along u works only if the other end does not
+        # move back along u (a turn of 90 degrees or more has to stop along u inside)
+        turns_back = float(other @ velocity) <= 0.0
+        if not turns_back and _hardest_braking_distance(speed, limits, t_min) <= reach * (
+                1.0 + 1e-9):
             continue
         jerk = f", j_max {limits.j_max:g} m/s^3" if limits.j_max is not None else ""
+        why = ("it turns by 90 degrees or more, so it has to stop along that direction"
+               if turns_back else f"it cannot stay inside for {t_min:g} s without stopping")
         return (f"{when} at {speed:g} m/s the vehicle needs {braking:.3g} m to stop "
-                f"(a_max {a:g} m/s^2{jerk}) but the disc extends {reach:.3g} m, and it cannot "
-                f"stay inside for {t_min:g} s without stopping")
+                f"(a_max {a:g} m/s^2{jerk}) but the disc extends {reach:.3g} m, and {why}")
     return None
 
 
