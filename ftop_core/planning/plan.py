@@ -58,6 +58,7 @@ from .problem import Problem, check_problem
 from .region import (
     MAX_INTERVALS,
     DwellResult,
+    HoverSolution,
     InfeasibleRegion,
     Limits,
     Region,
@@ -65,6 +66,9 @@ from .region import (
     duration_lower_bound,
     dwell_impossible_reason,
     feasible_trajectory,
+    hover_halves,
+    hover_solution,
+    needs_hover,
     shortest_feasible_dwell,
     stopping,
 )
@@ -304,7 +308,8 @@ class _RegionSolver:
                 float(region.v_out @ region.v_out), int(observations))
 
     def dwells(self, regions: list[Region], observations: np.ndarray,
-               give_up: float = math.inf, travel: float = 0.0) -> list[RegionSolution]:
+               give_up: float = math.inf, travel: float = 0.0
+               ) -> list[RegionSolution | HoverSolution]:
         """Shortest feasible dwell of every region for ``observations`` (visit order).
 
         Raises _Infeasible listing every region that has none at its boundary speeds, and
@@ -424,14 +429,36 @@ class _RegionSolver:
             self.history.setdefault(_shape(region, t_min), []).append(
                 (_turn(region), result.solution.duration, result.exponent))
 
-    def stretched(self, region: Region, duration: float) -> RegionSolution:
+    def stretched(self, region: Region, current: RegionSolution | HoverSolution,
+                  duration: float) -> RegionSolution | HoverSolution:
+        """``region``'s trajectory for the longer dwell ``duration`` (may be infeasible).
+
+        A hover is simply longer; a spline is solved again at ``duration``, and when that
+        fails (or needs too many knots) the region stops and hovers at its centre instead.
+        """
+        if isinstance(current, HoverSolution):
+            return replace(current, hover=current.hover + duration - current.duration)
         start = time.perf_counter()
-        solution = feasible_trajectory(region, self.limits, duration,
-                                       knot_spacing=self.options.knot_spacing)
-        self.search_time += time.perf_counter() - start
-        self.solves += 1
-        self.solver_time += solution.solve_time_s
-        return solution
+        try:
+            solution = None
+            if not needs_hover(region, duration):
+                solution = feasible_trajectory(region, self.limits, duration,
+                                               knot_spacing=self.options.knot_spacing)
+                self.solves += 1
+                self.solver_time += solution.solve_time_s
+            if solution is not None and solution.feasible:
+                return solution
+            try:
+                halves = hover_halves(region, self.limits, rel_tol=self.options.dwell_tolerance,
+                                      knot_spacing=self.options.knot_spacing)
+            except InfeasibleRegion:
+                return solution if solution is not None else current
+            self.solves += halves[0].n_solves + halves[1].n_solves
+            self.solver_time += halves[0].solver_time_s + halves[1].solver_time_s
+            hovered = hover_solution(region, halves, duration)
+            return hovered if hovered is not None else (solution or current)
+        finally:
+            self.search_time += time.perf_counter() - start
 
 
 # ----------------------------------------------------------------------------------------------
@@ -461,8 +488,9 @@ def _snap_loop(
             return durations, k + extra_samples, info
         for index in sorted(range(len(durations)), key=lambda i: -durations[i].duration):
             solver.progress("stretch", 0.0)
-            candidate = solver.stretched(regions[index], durations[index].duration + stretch)
-            if candidate.feasible:
+            candidate = solver.stretched(regions[index], durations[index],
+                                         durations[index].duration + stretch)
+            if candidate.feasible and candidate.duration > durations[index].duration:
                 snapped = list(durations)
                 snapped[index] = candidate
                 info.update(stretched_region=regions[index].poi_id, stretch=stretch)
@@ -481,13 +509,27 @@ def _build_trajectory(
     segments: list[LineSegment | SplineSegment] = []
     dwell: dict[str, tuple[float, float]] = {}
     clock = 0.0
+    def spline(part: RegionSolution, start_time: float, poi_id: str) -> SplineSegment:
+        points = np.column_stack([part.control_points,
+                                  np.full(part.control_points.shape[0], altitude)])
+        return SplineSegment(start_time, part.duration, part.dt, points, poi_id=poi_id)
+
     for k, (region, solution) in enumerate(zip(regions, solutions, strict=True)):
-        points = np.column_stack([solution.control_points,
-                                  np.full(solution.control_points.shape[0], altitude)])
-        segments.append(SplineSegment(clock, solution.duration, solution.dt, points,
-                                      poi_id=str(region.poi_id)))
-        dwell[str(region.poi_id)] = (clock, clock + solution.duration)
-        clock += solution.duration
+        poi_id = str(region.poi_id)
+        dwell[poi_id] = (clock, clock + solution.duration)
+        if isinstance(solution, HoverSolution):  # arrive, hover at the centre, depart
+            segments.append(spline(solution.arrive, clock, poi_id))
+            clock += solution.arrive.duration
+            if solution.hover > 0.0:
+                segments.append(LineSegment(clock, solution.hover,
+                                            np.array([*solution.centre, altitude]),
+                                            np.zeros(3)))
+                clock += solution.hover
+            segments.append(spline(solution.depart, clock, poi_id))
+            clock += solution.depart.duration
+        else:
+            segments.append(spline(solution, clock, poi_id))
+            clock += solution.duration
         link = float(geometry.link_length[k]) / float(speeds[k])
         if link > 0:
             start = np.array([*geometry.exit[k], altitude])

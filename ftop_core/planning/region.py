@@ -60,6 +60,8 @@ from ftop_core.planning.socp import SocpSolver, SocpStatus, default_settings
 
 __all__ = [
     "DwellResult",
+    "HOVER_INTERVALS",
+    "HoverSolution",
     "InfeasibleRegion",
     "Limits",
     "Region",
@@ -67,6 +69,9 @@ __all__ = [
     "boundary_control_points",
     "duration_lower_bound",
     "feasible_trajectory",
+    "hover_halves",
+    "hover_solution",
+    "needs_hover",
     "knot_count",
     "shortest_feasible_dwell",
     "solve_region",
@@ -172,10 +177,78 @@ class RegionSolution:
 
 
 @dataclass(frozen=True)
+class HoverSolution:
+    """A long dwell: enter, stop at the centre, hover there, leave.
+
+    Position, velocity and acceleration are continuous: both halves end or start at rest with
+    zero acceleration. Any dwell of at least ``arrive.duration + depart.duration`` is feasible
+    this way, with few knots; a single spline would need ``T |v| / r`` intervals to keep its
+    boundary control points in the disc.
+    """
+
+    arrive: RegionSolution
+    hover: float  # s at rest at the centre
+    depart: RegionSolution
+    centre: np.ndarray
+
+    status = SocpStatus.SOLVED
+
+    @property
+    def duration(self) -> float:
+        """Whole dwell, s."""
+        return self.arrive.duration + self.hover + self.depart.duration
+
+    @property
+    def feasible(self) -> bool:
+        """Always True (both halves are solved)."""
+        return True
+
+    @property
+    def solve_time_s(self) -> float:
+        """Solver time of both halves, s."""
+        return self.arrive.solve_time_s + self.depart.solve_time_s
+
+
+#: Above this many knot intervals a single spline is replaced by :class:`HoverSolution`.
+HOVER_INTERVALS = 200
+
+
+def hover_halves(region: Region, limits: Limits, *, rel_tol: float = 0.005,
+                 knot_spacing: float = 0.1) -> tuple[DwellResult, DwellResult]:
+    """Shortest arrival at rest at the disc centre and shortest departure from it."""
+    rest = np.zeros(2)
+    arrive = replace(region, p_out=region.centre, v_out=rest)
+    depart = replace(region, p_in=region.centre, v_in=rest)
+    t_max = 30.0 + 6.0 * (2.0 * region.radius / limits.v_max + 2.0 * max(
+        stopping(float(np.linalg.norm(region.v_in)), limits)[1],
+        stopping(float(np.linalg.norm(region.v_out)), limits)[1]))
+    return (shortest_feasible_dwell(arrive, limits, rel_tol=rel_tol, t_max=t_max,
+                                    knot_spacing=knot_spacing, hover=False),
+            shortest_feasible_dwell(depart, limits, rel_tol=rel_tol, t_max=t_max,
+                                    knot_spacing=knot_spacing, hover=False))
+
+
+def hover_solution(region: Region, halves: tuple[DwellResult, DwellResult],
+                   duration: float) -> HoverSolution | None:
+    """The dwell ``duration`` s as arrive + hover + depart, or None if it is too short."""
+    arrive, depart = halves[0].solution, halves[1].solution
+    hover = duration - arrive.duration - depart.duration
+    if hover < 0.0:
+        return None
+    return HoverSolution(arrive, hover, depart, region.centre.copy())
+
+
+def needs_hover(region: Region, duration: float) -> bool:
+    """True when one spline over ``duration`` s would need more than ``HOVER_INTERVALS``."""
+    speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
+    return speed > 0.0 and duration * speed / region.radius > HOVER_INTERVALS
+
+
+@dataclass(frozen=True)
 class DwellResult:
     """Result of :func:`shortest_feasible_dwell`: the solution, SOCP solves and solver time [s]."""
 
-    solution: RegionSolution
+    solution: RegionSolution | HoverSolution
     n_solves: int
     solver_time_s: float
     lower_bound: float = float("nan")
@@ -751,6 +824,7 @@ def shortest_feasible_dwell(
     t_max: float = 30.0,
     knot_spacing: float = 0.1,
     guess: tuple[float, float] | None = None,
+    hover: bool = True,
 ) -> DwellResult:
     """Shortest feasible in-region duration ``T >= t_min`` [s] and its trajectory.
 
@@ -771,6 +845,9 @@ def shortest_feasible_dwell(
        than ``rel_tol`` of its upper end; then one minimum-jerk solve at the upper end (the
        margin SOCP's own trajectory if that fails; that trajectory itself when its margin is
        within 5 % of the limits, where the feasible set is small and both nearly coincide).
+
+    Long dwells (one spline would need more than ``HOVER_INTERVALS`` intervals) become a
+    :class:`HoverSolution` when ``hover``: stop at the centre, hover, leave.
 
     ``guess = (T, p)`` (e.g. from a solved region of the same size and speeds with a similar
     turn: its answer and margin exponent ``s ~ T^-p``) starts the search at ``T`` instead of the
@@ -818,6 +895,23 @@ def shortest_feasible_dwell(
     lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
     hi: tuple[float, float, RegionSolution] | None = None  # smallest feasible trial
 
+    halves: tuple[DwellResult, DwellResult] | None = None
+
+    def hovering(duration: float) -> DwellResult | None:
+        """A hover solution of at least ``duration`` (and ``t_lb``) s, if it is shorter."""
+        nonlocal halves, n_solves, solver_time
+        if halves is None:
+            halves = hover_halves(region, limits, rel_tol=rel_tol, knot_spacing=knot_spacing)
+            n_solves += halves[0].n_solves + halves[1].n_solves
+            solver_time += halves[0].solver_time_s + halves[1].solver_time_s
+        shortest = halves[0].solution.duration + halves[1].solution.duration
+        solution = hover_solution(region, halves, max(duration, t_lb, shortest))
+        return None if solution is None else done(solution)  # type: ignore[arg-type]
+
+    if hover and needs_hover(region, t_lb):
+        result = hovering(t_lb)
+        if result is not None and result.solution.duration <= t_lb * (1.0 + rel_tol):
+            return result
     if t_min >= physical:
         first = exact(t_lb)
         if first.feasible:
@@ -837,6 +931,10 @@ def shortest_feasible_dwell(
     last_side = 0
     widths: list[float] = []
     while True:
+        if hover and needs_hover(region, duration):  # long: stop, hover and leave instead
+            hovered = hovering(t_lb)
+            if hovered is not None and (hi is None or hovered.solution.duration <= hi[0]):
+                return hovered
         result = margin(duration)
         if result.scale <= 1.0 and result.solution is not None:
             hi = (duration, result.scale, result.solution)
