@@ -41,7 +41,7 @@ def cluster():
 
 
 def test_sweep_on_a_dask_cluster_equals_the_local_sweep(tmp_path, cluster):
-    sweep = ["experiment", "table1", "--quick", "--trials", "2", "--duration", "40",
+    sweep = ["experiment", "table1", "--quick", "--trials", "2", "--duration", "20",
              "--methods", "constant,ftop", "--speeds", "12", "--jobs", "2", "--no-progress"]
     local = run([*sweep, "-o", str(tmp_path / "local")], tmp_path)
     assert local.returncode == 0, local.stderr

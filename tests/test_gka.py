@@ -145,3 +145,72 @@ def test_bad_input_is_rejected(kwargs):
     args.update(kwargs)
     with pytest.raises(ValueError):
         GkaInput(**args)
+
+
+def exhaustive_min_above(data, start, top):
+    """Brute force: the best maximum peak over every d with start <= d <= top (a box).
+
+    Each vector's own loop (travel + dwells, rounded up to whole samples) and its exact peaks,
+    all vectors at once.
+    """
+    grids = np.meshgrid(*[np.arange(int(a), top + 1) for a in start], indexing="ij")
+    combos = np.stack([g.ravel() for g in grids], axis=1)
+    rate = data.sampling_rate
+    cost = data.travel_time * rate + np.maximum(data.min_dwell * rate, combos).sum(axis=1)
+    loops = np.ceil(cost - 1e-9 * np.maximum(1.0, cost)).astype(np.int64)
+    peaks = steady_state_peak(data.process_noise[None, :], data.measurement_noise[None, :],
+                              rate, loops[:, None], combos)
+    return float(peaks.max(axis=1).min())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_certified_stop_is_right_by_exhaustive_search_beyond_the_stopping_point(seed):
+    """The certified stop, checked without improvement_exists (exhaustive enumeration).
+
+    Every vector the greedy could still reach (d' >= d at the stop), in a box far beyond it,
+    is enumerated; none beats the certified result.
+    """
+    rng = np.random.default_rng(500 + seed)
+    data = random_case(rng, n=3)
+    certified = greedy_knockdown(data)
+    assert certified.stopped_by == "certified"
+    stop = free_observations(data) + np.bincount(certified.history_increment,
+                                                 minlength=data.process_noise.size)
+    top = int(stop.max()) + 25
+    assert exhaustive_min_above(data, stop, top) >= certified.max_variance * (1 - 1e-12)
+    # and the whole box from d0 agrees with the exact optimiser
+    exact = optimal_observations(data)
+    if np.all(exact.observations <= top):
+        assert exhaustive_min_above(data, free_observations(data), top) == pytest.approx(
+            exact.max_variance, rel=1e-12)
+
+
+def test_noisy_sensors_and_edge_values_finish():
+    """The hangs of issue #12 finish: v >= 1e12, w = 1e-300 or 2^63, f_s = 1e6.
+
+    (GKA alone; validation refuses most of these for a plan) and the edges it accepts.
+    """
+    cases = [
+        GkaInput([0.5, 0.3], [1e12, 40.0], 1.0, 10.0, [1.0, 1.0]),
+        GkaInput([1e-12, 1e12], [1e12, 1e-12], 1e3, 1e4, [1.0, 2.0]),
+        GkaInput([2.0**63, 0.5], [40.0, 40.0], 1.0, 10.0, [1.0, 1.0]),
+        GkaInput([1e-300, 0.5], [40.0, 40.0], 1.0, 10.0, [1.0, 1.0]),
+        GkaInput([0.5, 0.9, 0.2], [40.0, 40.0, 40.0], 1e6, 100.0, [1.0, 1.2, 2.0]),
+        GkaInput([1.0, 1e-6, 1e-6], [40.0, 40.0, 40.0], 1.0, 10.0, [1.0, 1.0, 1.0]),
+    ]
+    for data in cases:
+        exact = optimal_observations(data)
+        assert np.isfinite(exact.max_variance) and exact.max_variance > 0
+        _, peaks = peak_variances(data, exact.observations)
+        assert float(peaks.max()) == pytest.approx(exact.max_variance, rel=1e-12)
+        assert exact.max_variance <= greedy_knockdown(data).max_variance * (1 + 1e-12)
+
+
+def test_max_observations_are_respected():
+    data = GkaInput([0.5, 0.3], [1e6, 40.0], 1.0, 10.0, [1.0, 1.0], max_observations=[7, 3])
+    for result in (greedy_knockdown(data), optimal_observations(data)):
+        assert np.all(result.observations <= [7, 3])
+    # the bound with the cap is what the capped box search finds
+    box = min(float(peak_variances(data, np.array(d))[1].max())
+              for d in itertools.product(range(1, 8), range(1, 4)))
+    assert optimal_observations(data).max_variance == pytest.approx(box, rel=1e-12)

@@ -105,12 +105,33 @@ def test_reported_bound_equals_kalman_filter_on_the_trajectory(small_plan):
 
 
 def test_bound_is_the_closed_form_of_the_observations_when_no_link_crosses(small_plan):
+    """Exactly, and found independently of the planner's own intervals.
+
+    Which samples see a POI comes from the planned positions at many phases; a POI seen in one
+    block of consecutive samples at every phase has the closed-form peak of its observations.
+    """
     problem, result = small_plan
     k = int(round(result.loop_time * problem.sampling_rate))
+    assert result.loop_time * problem.sampling_rate == pytest.approx(k, abs=1e-9)
+    phases = np.linspace(0.0, 1.0 / problem.sampling_rate, 400, endpoint=False)
+    t = phases[:, None] + np.arange(k)[None, :] / problem.sampling_rate
+    xy = result.trajectory.sample(t.ravel()).position[:, :2].reshape(len(phases), k, 2)
+    distance = np.linalg.norm(xy[:, :, None, :] - problem.centres_xy[None, None], axis=3)
+    seen = distance <= problem.radii * (1 + INSIDE_TOLERANCE)  # (phases, k, N)
     closed = steady_state_peak(problem.process_noise, problem.measurement_noise,
                                problem.sampling_rate, k, result.observations)
-    assert np.all(result.peak_variance <= closed * (1 + 1e-9))  # crossings only help
-    assert result.loop_time * problem.sampling_rate == pytest.approx(k, abs=1e-9)
+    one_block = 0
+    for index in range(len(problem.pois)):
+        pattern = seen[:, :, index]
+        assert pattern.sum(axis=1).min() == result.observations[index]
+        # one cyclic block: a single rise per phase
+        rises = np.sum(pattern & ~np.roll(pattern, 1, axis=1), axis=1)
+        if np.all(rises == 1):
+            one_block += 1
+            assert result.peak_variance[index] == pytest.approx(closed[index], rel=1e-9)
+        else:  # crossings only help
+            assert result.peak_variance[index] <= closed[index] * (1 + 1e-9)
+    assert one_block >= len(problem.pois) // 2
 
 
 def test_plan_round_trips_through_json(small_plan):

@@ -170,3 +170,81 @@ def test_bad_arguments_are_rejected(kwargs):
     args.update(kwargs)
     with pytest.raises(ValueError):
         steady_state_peak(**args)
+
+
+def converged_brute_force(observed, w, v):
+    """Kalman filter on a periodic pattern, loop after loop until the peak is periodic."""
+    prior = 10.0 * w
+    last = None
+    for _ in range(100000):
+        peak = 0.0
+        for flag in observed:
+            if flag:
+                peak = max(peak, prior)
+                prior = prior * v / (prior + v)
+            prior += w
+        if last is not None and abs(peak - last) <= 1e-14 * peak:
+            return peak
+        last = peak
+    raise AssertionError("the filter did not become periodic")
+
+
+def test_pattern_peaks_match_a_brute_force_filter_on_wrapped_and_random_patterns():
+    """Wrapped and random patterns against the plain filter (no closed form involved).
+
+    Wrapped blocks (observed at the end and the start of the loop): the audit's
+    ``range(samples - 2)`` bug understated exactly these.
+    """
+    rng = np.random.default_rng(12)
+    patterns = []
+    for k in (5, 12, 40):
+        wrapped = np.zeros(k, dtype=bool)
+        wrapped[[0, 1, k - 2, k - 1]] = True  # one block across the loop end
+        patterns.append(wrapped)
+        for _ in range(6):
+            random = rng.random(k) < 0.3
+            random[rng.integers(k)] = True
+            patterns.append(random)
+    for pattern in patterns:
+        w, v = float(rng.uniform(0.05, 1.0)), float(rng.choice([1.0, 40.0]))
+        expected = converged_brute_force(pattern, w, v)
+        got = periodic_pattern_peak(pattern[None, :], w, v, 1.0)[0]
+        assert got == pytest.approx(expected, rel=1e-9), pattern
+
+
+def test_worst_phase_bound_matches_a_brute_force_filter_over_phases():
+    """The run-based bound against sampling every phase on a fine grid and filtering.
+
+    Random intervals (one wrapping the loop end), with the observation counts.
+    """
+    from ftop_core.planning.observability import RegionIntervals, worst_phase_bound
+
+    rng = np.random.default_rng(4)
+    period, rate = 30.0, 1.0
+    starts, ends, w, v = [], [], [], []
+    for poi in range(6):
+        if poi == 0:  # [27.3, 31.9] crosses the loop end
+            s, e = np.array([4.2, 27.3]), np.array([6.9, 31.9])
+        else:
+            cuts = np.sort(rng.uniform(0.0, period, size=2 * int(rng.integers(1, 4))))
+            s, e = cuts[0::2], cuts[1::2]
+        starts.append(s)
+        ends.append(e)
+        w.append(float(rng.uniform(0.1, 1.0)))
+        v.append(40.0)
+    intervals = RegionIntervals(tuple(starts), tuple(ends), period)
+    peaks, observed = worst_phase_bound(intervals, np.array(w), np.array(v), rate, 30)
+    phases = (np.arange(2000) + 0.5) / 2000.0
+    for poi in range(6):
+        worst, fewest = 0.0, 10**9
+        for phase in phases:
+            t = np.mod(phase + np.arange(30), period)
+            inside = np.zeros(30, dtype=bool)
+            for s, e in zip(starts[poi], ends[poi], strict=True):
+                inside |= (t >= s) & (t <= e)
+                if e > period:
+                    inside |= t <= e - period
+            worst = max(worst, converged_brute_force(inside, w[poi], v[poi]))
+            fewest = min(fewest, int(inside.sum()))
+        assert peaks[poi] == pytest.approx(worst, rel=1e-9)
+        assert observed[poi] == fewest
