@@ -191,8 +191,9 @@ def _mapping(value: Any, where: str) -> Mapping[str, Any]:
 
 def _quote(value: Any, limit: int = 60) -> str:
     """``repr(value)`` cut to ``limit`` characters (error lines stay readable)."""
-    text = repr(value) if not isinstance(value, int) or value.bit_length() < 200 else (
-        f"an integer of {len(str(abs(value)))} digits")
+    if isinstance(value, int) and value.bit_length() >= 200:  # str() of huge ints can fail
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
