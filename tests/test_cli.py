@@ -123,9 +123,11 @@ def test_plan_writes_json_samples_and_plot(tmp_path):
 def test_plan_reports_an_infeasible_region(tmp_path):
     problem = tmp_path / "problem.yaml"
     problem.write_text(
-        "sampling: {rate_hz: 1.0}\nvehicle: {v_max: 16.0, a_max: 1.0, altitude: 20.0}\n"
+        # a 0.1 m disc at j_max 0.1: even 1 m/s needs 3 m to stop
+        "sampling: {rate_hz: 1.0}\n"
+        "vehicle: {v_max: 100.0, a_max: 100.0, j_max: 0.1, altitude: 20.0}\n"
         "pois:\n"
-        "  - {id: a, position: [0, 0, 20], radius: 0.01, process_noise: 0.5, "
+        "  - {id: a, position: [0, 0, 20], radius: 0.1, process_noise: 0.5, "
         "measurement_noise: 40}\n"
         "  - {id: b, position: [90, 0, 20], radius: 10, process_noise: 0.5, "
         "measurement_noise: 40}\n"
