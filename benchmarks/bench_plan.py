@@ -12,6 +12,8 @@ Prints exactly the figures the issue names, as medians over seeds:
   JSON, ``--compare FILE`` prints the relative change against such a file per seed).
 - ``--monotone``: v_max 10..24 step 2 at a_max 17.3 and a_max 11.3..23.3 step 2 at v_max 16,
   seeds 0-9: every case where the bound rises with the limit (it must never).
+- ``--progress-gaps 1000 4000``: the longest time between two calls of plan()'s progress
+  callback, per stage (a cancel takes effect at the next call).
 
 The code measured is whatever ``ftop_core`` Python imports (PYTHONPATH selects a tree, e.g. an
 unmodified copy for a before/after comparison in the same run). Run heavy cases under
@@ -173,6 +175,24 @@ def monotone(seeds: int, workers: int | None) -> None:
               f"{statistics.median(walls):.3f} s, max {max(walls):.3f} s", flush=True)
 
 
+def progress_gaps(counts: list[int], workers: int | None) -> None:
+    for count in counts:
+        problem = paper_scenario(count, seed=0, size=size_for(count))
+        gaps: dict[str, float] = {}
+        last = [time.perf_counter(), "start"]
+
+        def record(stage: str, fraction: float, gaps: dict = gaps, last: list = last) -> None:
+            now = time.perf_counter()
+            gaps[stage] = max(gaps.get(stage, 0.0), now - last[0])
+            last[0], last[1] = now, stage
+
+        start = time.perf_counter()
+        plan(problem, PlanOptions(workers=workers), progress=record)
+        wall = time.perf_counter() - start
+        print(f"N={count}: plan {wall:.1f} s; longest gap before a progress call, by stage: "
+              + ", ".join(f"{stage} {gap:.2f} s" for stage, gap in gaps.items()), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -184,10 +204,13 @@ def main() -> None:
     parser.add_argument("--save", type=Path, help="--quality: write the table as JSON")
     parser.add_argument("--compare", type=Path, help="--quality: compare with a saved table")
     parser.add_argument("--monotone", action="store_true", help="v_max and a_max sweeps")
+    parser.add_argument("--progress-gaps", type=int, nargs="*", default=None,
+                        help="POI counts: longest interval between progress calls")
     parser.add_argument("--workers", type=int, default=None,
                         help="region-search processes (default: plan()'s default)")
     args = parser.parse_args()
-    nothing = args.pois is None and args.process is None and not (args.quality or args.monotone)
+    nothing = (args.pois is None and args.process is None and args.progress_gaps is None
+               and not (args.quality or args.monotone))
     if args.pois or nothing:
         bench_sizes(args.pois or [80, 320], args.seeds, args.workers)
     if args.process:
@@ -200,6 +223,8 @@ def main() -> None:
             compare(table, args.compare)
     if args.monotone:
         monotone(10, args.workers)
+    if args.progress_gaps:
+        progress_gaps(args.progress_gaps, args.workers)
 
 
 if __name__ == "__main__":

@@ -308,3 +308,22 @@ def test_a_raising_progress_callback_cancels_the_plan():
     with pytest.raises(PlanCancelled, match="newer request"):
         plan(problem, PlanOptions(workers=1), progress=cancel_in_regions)
     assert calls[-1] == "regions" and "bound" not in calls
+
+
+def test_cancel_while_worker_processes_search_stops_them():
+    import multiprocessing
+
+    from ftop_core.errors import PlanCancelled
+
+    problem = paper_scenario(40, seed=2, size=320.0)
+    stages = []
+
+    def cancel_during_regions(stage, fraction):
+        stages.append(stage)
+        if stage == "regions" and fraction > 0.2:
+            raise PlanCancelled("newer request")
+
+    with pytest.raises(PlanCancelled):
+        plan(problem, PlanOptions(workers=2), progress=cancel_during_regions)
+    assert "bound" not in stages
+    assert multiprocessing.active_children() == []  # the pool was terminated

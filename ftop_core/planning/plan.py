@@ -40,12 +40,13 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import multiprocessing.pool
 import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -198,14 +199,30 @@ _Task = tuple[Region, Limits, float, float, float, float, tuple[float, float] | 
 _SKELETON = 6  # one region in this many (by turn) is searched without a guess
 
 
-def _search(task: _Task) -> tuple[DwellResult | None, InfeasibleRegion | None]:
+def _search(task: _Task, tick: Callable[[], None] | None = None
+            ) -> tuple[DwellResult | None, InfeasibleRegion | None]:
     region, limits, t_min, tolerance, t_max, knot_spacing, guess = task
     try:
         return shortest_feasible_dwell(region, limits, t_min=t_min, rel_tol=tolerance,
                                        t_max=t_max, knot_spacing=knot_spacing,
-                                       guess=guess), None
+                                       guess=guess, tick=tick), None
     except InfeasibleRegion as error:
         return None, error
+
+
+def _polled(results: multiprocessing.pool.IMapIterator, tick: Callable[[], None],
+            every: float = 0.2) -> Iterator:
+    """The results of a pool's imap, calling ``tick`` every ``every`` s while waiting.
+
+    So a progress callback can cancel while the workers search.
+    """
+    while True:
+        try:
+            yield results.next(timeout=every)
+        except multiprocessing.TimeoutError:
+            tick()
+        except StopIteration:
+            return
 
 
 def _worker_count(requested: int | None, tasks: int) -> int:
@@ -371,11 +388,16 @@ class _RegionSolver:
                 # the same with any number of worker processes
                 tasks = [task(k, guided) for k in batch]
                 pool = self.pool.get(len(jobs)) if len(jobs) >= 16 and len(batch) >= 4 else None
+                fraction = done / max(1, len(jobs))
+
+                def tick(fraction: float = fraction) -> None:
+                    self.progress("regions", fraction)
+
                 if pool is not None:
                     chunk = max(1, min(8, len(batch) // (8 * self.pool.size)))
-                    outcomes = pool.imap(_search, tasks, chunksize=chunk)
-                else:
-                    outcomes = map(_search, tasks)
+                    outcomes = _polled(pool.imap(_search, tasks, chunksize=chunk), tick)
+                else:  # in this process: the search itself reports after every SOCP
+                    outcomes = (_search(t, tick) for t in tasks)
                 for k, outcome in zip(batch, outcomes, strict=True):
                     self._store(keys[k], outcome, regions[k], t_min(k))
                     done += 1

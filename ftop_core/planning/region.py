@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
@@ -825,6 +826,7 @@ def shortest_feasible_dwell(
     knot_spacing: float = 0.1,
     guess: tuple[float, float] | None = None,
     hover: bool = True,
+    tick: Callable[[], None] | None = None,
 ) -> DwellResult:
     """Shortest feasible in-region duration ``T >= t_min`` [s] and its trajectory.
 
@@ -847,7 +849,8 @@ def shortest_feasible_dwell(
        within 5 % of the limits, where the feasible set is small and both nearly coincide).
 
     Long dwells (one spline would need more than ``HOVER_INTERVALS`` intervals) become a
-    :class:`HoverSolution` when ``hover``: stop at the centre, hover, leave.
+    :class:`HoverSolution` when ``hover``: stop at the centre, hover, leave. ``tick`` (no
+    arguments) is called after every SOCP; it may raise to stop the search.
 
     ``guess = (T, p)`` (e.g. from a solved region of the same size and speeds with a similar
     turn: its answer and margin exponent ``s ~ T^-p``) starts the search at ``T`` instead of the
@@ -870,6 +873,8 @@ def shortest_feasible_dwell(
 
     def exact(duration: float) -> RegionSolution:
         nonlocal n_solves, solver_time
+        if tick is not None:
+            tick()
         sol = solve_region(region, limits, duration, knot_spacing=knot_spacing)
         n_solves += 1
         solver_time += sol.solve_time_s
@@ -878,6 +883,8 @@ def shortest_feasible_dwell(
 
     def margin(duration: float) -> _Margin:
         nonlocal n_solves, solver_time
+        if tick is not None:
+            tick()
         result = _margin(region, limits, duration,
                          default_intervals(region, duration, knot_spacing))
         n_solves += 1
