@@ -210,6 +210,11 @@ def _search(task: _Task, tick: Callable[[], None] | None = None
         return None, error
 
 
+def _search_all(tasks: list[_Task]) -> list[tuple[DwellResult | None, InfeasibleRegion | None]]:
+    """:func:`_search` of several tasks (one pool job)."""
+    return [_search(task) for task in tasks]
+
+
 def _polled(results: multiprocessing.pool.IMapIterator, tick: Callable[[], None],
             every: float = 0.2) -> Iterator:
     """The results of a pool's imap, calling ``tick`` every ``every`` s while waiting.
@@ -395,7 +400,9 @@ class _RegionSolver:
 
                 if pool is not None:
                     chunk = max(1, min(8, len(batch) // (8 * self.pool.size)))
-                    outcomes = _polled(pool.imap(_search, tasks, chunksize=chunk), tick)
+                    chunks = [tasks[i:i + chunk] for i in range(0, len(tasks), chunk)]
+                    outcomes = (outcome for part in _polled(pool.imap(_search_all, chunks), tick)
+                                for outcome in part)
                 else:  # in this process: the search itself reports after every SOCP
                     outcomes = (_search(t, tick) for t in tasks)
                 for k, outcome in zip(batch, outcomes, strict=True):
