@@ -94,6 +94,8 @@ class GkaInput:
         travel = float(self.travel_time)
         if not (math.isfinite(travel) and travel >= 0):
             raise ValueError(f"travel time must be finite and >= 0 s, got {self.travel_time}")
+        if (travel + float(dwell.sum())) * rate > 2.0**52:  # sample counts stay exact integers
+            raise ValueError(f"a loop of {travel:g} s at {rate:g} Hz has too many samples")
         most = np.asarray(self.max_observations).reshape(-1)
         if most.size == 0:
             most = np.full(count, UNLIMITED, dtype=np.int64)
