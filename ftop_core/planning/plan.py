@@ -592,10 +592,13 @@ def _speed_list(speeds: list[float]) -> str:
 
 
 def _max_observations(regions: list[Region], rate: float) -> np.ndarray:
-    """Most observations per region: the longest dwell a spline of MAX_INTERVALS can fly.
+    """Most observations per region the optimisers may ask for (keeps loops bounded).
 
-    Its boundary control points lie ``|v| dt`` from the entry/exit point and must stay in the
-    disc, so ``dt <= r / |v|`` and the dwell is at most ``MAX_INTERVALS r / |v|``.
+    The dwell one spline of ``MAX_INTERVALS`` can fly (its boundary control points lie
+    ``|v| dt`` from the entry/exit point and must stay in the disc, so ``dt <= r / |v|``),
+    ``0.9 MAX_INTERVALS r / |v|``: far more than any loop of the paper's kind needs; an exact
+    optimum beyond it (one noisy POI whose rivals hardly change) would be a loop of days for a
+    bound a few per mille lower.
     """
     speed = np.array([max(np.linalg.norm(r.v_in), np.linalg.norm(r.v_out)) for r in regions])
     radius = np.array([r.radius for r in regions])
