@@ -369,3 +369,18 @@ def test_link_times_and_validation():
         tour_geometry(pts[:1], radii[:1], np.array([0]))
     with pytest.raises(ValueError):
         tour_geometry(pts, -radii, g.order)
+
+
+def test_large_tour_path_gives_the_same_tour(monkeypatch):
+    """The path for large tours (forced here on 300 POIs) gives the matrix path's tour.
+
+    Above MATRIX_MAX the local search computes distances from coordinates and undoes rejected
+    kicks with a journal.
+    """
+    from ftop_core.planning import tour
+
+    pts = np.random.default_rng(3).uniform(0.0, 900.0, size=(300, 2))
+    small = visit_order(pts, kicks_per_node=2)
+    monkeypatch.setattr(tour, "MATRIX_MAX", 0)
+    large = visit_order(pts, kicks_per_node=2)
+    np.testing.assert_array_equal(small, large)

@@ -641,17 +641,26 @@ def visit_order(
     lens_c = rng.integers(1, seg_max + 1, size=n_kicks).tolist()
     best_t, best_len = t[:], ls.length
     slack = float(accept_slack) * ls.length / n  # fraction of the mean edge length (m)
+    small = matrix is not None  # small tours: copying the tour is cheaper than a journal
+    pos = ls.pos
     for kick, (start, len_b, len_c) in enumerate(zip(starts, lens_b, lens_c, strict=True)):
         if progress is not None and kick % 256 == 0:
             progress(kick / n_kicks)
         saved_len = ls.length
-        ls.journal = []
+        if small:
+            saved_t, saved_pos = t[:], pos[:]
+        else:
+            ls.journal = []
         ls.segment_swap(start, len_b, len_c)
         ls.run()
         if ls.length < best_len - eps:
             best_t, best_len = t[:], ls.length
         elif ls.length > saved_len + eps + slack:
-            ls.undo()
+            if small:
+                t[:] = saved_t
+                pos[:] = saved_pos
+            else:
+                ls.undo()
             ls.length = saved_len
         ls.journal = None
     return _canonical(best_t)
