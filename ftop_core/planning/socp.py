@@ -121,27 +121,6 @@ def cone_violation(slack: np.ndarray, cones: Sequence[ConeSpec], scale: np.ndarr
     return worst
 
 
-def _vectorised_cone_violation(
-    slack: np.ndarray, kinds: np.ndarray, starts: np.ndarray, dims: np.ndarray, scale: np.ndarray
-) -> float:
-    """Fast path of :func:`cone_violation` for many equal-size cones (used per solve)."""
-    worst = 0.0
-    for kind in np.unique(kinds):
-        sel = kinds == kind
-        for d in np.unique(dims[sel]):
-            s0 = starts[sel & (dims == d)]
-            idx = s0[:, None] + np.arange(d)[None, :]
-            seg, sc = slack[idx], scale[idx]
-            if kind == 0:
-                v = np.abs(seg) / sc
-            elif kind == 1:
-                v = -seg / sc
-            else:
-                v = (np.linalg.norm(seg[:, 1:], axis=1) - seg[:, 0]) / sc.max(axis=1)
-            worst = max(worst, float(np.max(v)))
-    return worst
-
-
 class SocpSolver:
     """A reusable SOCP (model: toppra's SolverWrapper).
 
@@ -180,6 +159,13 @@ class SocpSolver:
         self._kinds = np.array([kind_code[k] for k, _ in self.cones], dtype=int)
         self._dims = dims
         self._starts = np.concatenate([[0], np.cumsum(dims)[:-1]]).astype(int)
+        # row indices of the cones grouped by (kind, size), for a vectorised check per solve
+        self._groups = []
+        for kind in np.unique(self._kinds):
+            for dim in np.unique(dims[self._kinds == kind]):
+                first = self._starts[(self._kinds == kind) & (dims == dim)]
+                self._groups.append((int(kind), first[:, None] + np.arange(dim)[None, :]))
+        self._p_full: sp.csc_matrix | None = None  # P + P^T - diag(P), for the objective
         self.feas_tol = float(feas_tol)
         self._settings = settings if settings is not None else default_settings()
         self._solver: clarabel.DefaultSolver | None = None
@@ -209,6 +195,7 @@ class SocpSolver:
                 raise ValueError("P_data does not match the sparsity pattern")
             self._P.data[:] = P_data
             self._dirty["P"] = self._P.data
+            self._p_full = None
         if A_data is not None:
             A_data = np.asarray(A_data, dtype=float)
             if A_data.shape != self._A.data.shape:
@@ -251,15 +238,24 @@ class SocpSolver:
         if not np.all(np.isfinite(x)):
             return SocpResult(SocpStatus.NUMERICAL_FAILURE, None, float("nan"), elapsed, iters, raw)
         slack = self._b - self._A @ x
-        viol = _vectorised_cone_violation(
-            slack, self._kinds, self._starts, self._dims, 1.0 + np.abs(self._b)
-        )
+        scale = 1.0 + np.abs(self._b)
+        viol = 0.0
+        for kind, rows in self._groups:
+            seg, sc = slack[rows], scale[rows]
+            if kind == 0:
+                v = np.abs(seg) / sc
+            elif kind == 1:
+                v = -seg / sc
+            else:
+                v = (np.linalg.norm(seg[:, 1:], axis=1) - seg[:, 0]) / sc.max(axis=1)
+            viol = max(viol, float(v.max()))
         if viol > self.feas_tol:
             return SocpResult(
                 SocpStatus.NUMERICAL_FAILURE, None, float("nan"), elapsed, iters, raw, viol
             )
-        Px = self._P @ x + self._P.T @ x - self._P.diagonal() * x
-        obj = float(0.5 * x @ Px + self._q @ x)
+        if self._p_full is None:
+            self._p_full = (self._P + self._P.T - sp.diags(self._P.diagonal())).tocsc()
+        obj = float(0.5 * x @ (self._p_full @ x) + self._q @ x)
         return SocpResult(SocpStatus.SOLVED, x, obj, elapsed, iters, raw, viol)
 
 
