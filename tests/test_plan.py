@@ -327,3 +327,24 @@ def test_cancel_while_worker_processes_search_stops_them():
         plan(problem, PlanOptions(workers=2), progress=cancel_during_regions)
     assert "bound" not in stages
     assert multiprocessing.active_children() == []  # the pool was terminated
+
+
+def test_congruent_regions_are_solved_once_and_the_plan_still_holds():
+    """A survey lattice: few region shapes, rotated and mirrored, each searched once.
+
+    (Straight, left/right turns, U-turns): the others get the moved trajectory, checked.
+    """
+    pois = tuple(Poi(f"g{i}_{j}", (40.0 * i, 40.0 * j, 20.0), 10.0,
+                     0.3 + 0.01 * ((7 * i + 3 * j) % 50), 40.0)
+                 for i in range(6) for j in range(4))
+    problem = Problem(pois, Vehicle(16.0, 17.3, 20.0), 1.0)
+    result = plan(problem, PlanOptions(workers=1))
+    assert result.stats["socp_count"] < 3 * len(pois)  # about 4 per *shape* instead
+    check_guarantees(problem, result)
+    phases = np.linspace(0.0, 1.0, 200, endpoint=False)
+    simulated = kalman_peaks_over_phases(problem, result, phases)
+    np.testing.assert_allclose(simulated, result.peak_variance, rtol=1e-7)
+    for poi in problem.pois:  # every moved trajectory stays in its own disc
+        t_in, t_out = result.trajectory.dwell[poi.id]
+        xy = result.trajectory.sample(np.linspace(t_in, t_out, 1001)).position[:, :2]
+        assert np.hypot(*(xy - poi.position[:2]).T).max() <= poi.radius * (1 + 1e-6)

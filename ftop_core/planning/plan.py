@@ -64,6 +64,7 @@ from .region import (
     Limits,
     Region,
     RegionSolution,
+    congruence_key,
     duration_lower_bound,
     dwell_impossible_reason,
     feasible_trajectory,
@@ -72,6 +73,7 @@ from .region import (
     needs_hover,
     shortest_feasible_dwell,
     stopping,
+    transplant,
 )
 from .tour import TourGeometry, tour_geometry, visit_order
 from .trajectory import LineSegment, SplineSegment, Trajectory
@@ -344,7 +346,15 @@ class _RegionSolver:
         unique: dict[tuple, int] = {}
         for k in missing:
             unique.setdefault(keys[k], k)
-        jobs = sorted(unique.items(), key=lambda job: -_turn(regions[job[1]]))
+        # congruent regions (same radius, speeds, turn and t_min: a rigid motion apart) are
+        # solved once; the others get the moved trajectory
+        copies: dict[tuple, list[int]] = {}
+        for k in unique.values():
+            copies.setdefault(congruence_key(regions[k], int(observations[k]) / self.rate),
+                              []).append(k)
+        followers = {k: members[0] for members in copies.values() for k in members[1:]}
+        jobs = sorted(((key, k) for key, k in unique.items() if k not in followers),
+                      key=lambda job: -_turn(regions[job[1]]))
         loop_bound = travel
         floor = {}
         for k, (region, d) in enumerate(zip(regions, observations, strict=True)):
@@ -415,6 +425,17 @@ class _RegionSolver:
                         floor[k] = found.duration
                     if loop_bound > give_up:
                         raise _GiveUp(loop_bound)
+            lost = []
+            for k, leader in followers.items():
+                found = self.cache[keys[leader]]
+                moved = (transplant(found, regions[leader], regions[k], self.limits)
+                         if isinstance(found, (RegionSolution, HoverSolution)) else found)
+                if moved is None:
+                    lost.append(k)  # numerically not close enough: search it
+                else:
+                    self.cache[keys[k]] = moved
+            for k in lost:
+                self._store(keys[k], _search(task(k, False)), regions[k], t_min(k))
         finally:
             self.search_time += time.perf_counter() - start
         failures = [(k, self.cache[key]) for k, key in enumerate(keys)

@@ -69,12 +69,15 @@ __all__ = [
     "RegionSolution",
     "boundary_control_points",
     "duration_lower_bound",
+    "congruence_key",
     "feasible_trajectory",
     "hover_halves",
     "hover_solution",
     "needs_hover",
     "knot_count",
     "shortest_feasible_dwell",
+    "stopping",
+    "transplant",
     "solve_region",
 ]
 
@@ -674,6 +677,65 @@ def feasible_trajectory(region: Region, limits: Limits, duration: float, *,
         return replace(fallback.solution, solve_time_s=solution.solve_time_s
                        + fallback.solve_time_s)
     return solution
+
+
+def _frame(region: Region) -> tuple[np.ndarray, float]:
+    """(rotation into the region's own frame, turn angle in rad).
+
+    In its frame the region is entered along +x and turns to +y: regions with equal radius,
+    speeds and turn are congruent.
+    """
+    direction = region.v_in if np.any(region.v_in) else region.centre - region.p_in
+    if not np.any(direction):
+        direction = np.array([1.0, 0.0])
+    u = direction / np.linalg.norm(direction)
+    rotation = np.array([[u[0], u[1]], [-u[1], u[0]]])
+    out = rotation @ (region.p_out - region.centre)
+    if out[1] < 0.0:  # mirror so that every turn is to the left
+        rotation = np.array([[1.0, 0.0], [0.0, -1.0]]) @ rotation
+    outgoing = region.v_out if np.any(region.v_out) else region.p_out - region.centre
+    cos = float(np.clip(u @ outgoing / max(np.linalg.norm(outgoing), 1e-300), -1.0, 1.0))
+    return rotation, math.acos(cos)
+
+
+def congruence_key(region: Region, t_min: float) -> tuple:
+    """Equal for regions whose dwell problems are the same up to a rigid motion."""
+    _, turn = _frame(region)
+    rounded = round(turn, 10)
+    return (region.radius, float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)),
+            float(np.linalg.norm(region.p_out - region.p_in)), rounded, t_min)
+
+
+def transplant(solution: RegionSolution | HoverSolution, source: Region, target: Region,
+               limits: Limits, check_tol: float = 1e-6) -> RegionSolution | HoverSolution | None:
+    """``source``'s trajectory moved onto the congruent ``target`` (rotation, mirror, shift).
+
+    The six boundary control points are set from ``target`` exactly; the result is checked
+    against every hull constraint again (None if it fails).
+    """
+    to_source, _ = _frame(source)
+    to_target, _ = _frame(target)
+    motion = to_target.T @ to_source  # source frame -> target frame
+
+    def moved(part: RegionSolution, part_source: Region, part_target: Region
+              ) -> RegionSolution | None:
+        points = (part.control_points - part_source.centre) @ motion.T + part_target.centre
+        first, last = boundary_control_points(part_target, part.dt)
+        points[:3], points[-3:] = first, last
+        if _max_violation(points, part_target, limits, part.dt) > check_tol:
+            return None
+        return replace(part, control_points=points, solve_time_s=0.0)
+
+    if isinstance(solution, HoverSolution):
+        rest = np.zeros(2)
+        arrive = moved(solution.arrive, replace(source, p_out=source.centre, v_out=rest),
+                       replace(target, p_out=target.centre, v_out=rest))
+        depart = moved(solution.depart, replace(source, p_in=source.centre, v_in=rest),
+                       replace(target, p_in=target.centre, v_in=rest))
+        if arrive is None or depart is None:
+            return None
+        return HoverSolution(arrive, solution.hover, depart, target.centre.copy())
+    return moved(solution, source, target)
 
 
 def _control_points(setup: _Setup, x: np.ndarray, region: Region) -> np.ndarray:
