@@ -13,9 +13,9 @@ def test_template_cache_is_bounded_in_knot_intervals_and_reuses_templates():
         region._template(m, False)
         total = sum(key[0] for key in region._TEMPLATES)
         assert total <= region.TEMPLATE_CACHE_INTERVALS
-        assert (m, False) in region._TEMPLATES  # the newest is always kept
-    assert (40, False) not in region._TEMPLATES  # least recently used: evicted
+        assert (m, False, False) in region._TEMPLATES  # the newest is always kept
+    assert (40, False, False) not in region._TEMPLATES  # least recently used: evicted
     # One template larger than the whole bound is still kept (alone).
     region._template(region.TEMPLATE_CACHE_INTERVALS + 10, True)
-    assert list(region._TEMPLATES) == [(region.TEMPLATE_CACHE_INTERVALS + 10, True)]
+    assert list(region._TEMPLATES) == [(region.TEMPLATE_CACHE_INTERVALS + 10, True, False)]
     region._TEMPLATES.clear()

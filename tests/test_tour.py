@@ -236,7 +236,8 @@ def test_local_search_tracks_length_and_reaches_two_opt_optimum():
     pts = rng.uniform(0.0, SIDE, size=(n, 2))
     dist = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
     neigh = [[int(j) for j in np.argsort(dist[i]) if j != i] for i in range(n)]  # full lists
-    ls = _LocalSearch(dist, neigh, rng.permutation(n).tolist(), eps=1e-9)
+    neigh_d = [[float(dist[i, j]) for j in row] for i, row in enumerate(neigh)]
+    ls = _LocalSearch(pts, neigh, neigh_d, rng.permutation(n).tolist(), eps=1e-9)
     ls.push(*range(n))
     ls.run()
     t = np.array(ls.t)
@@ -368,3 +369,18 @@ def test_link_times_and_validation():
         tour_geometry(pts[:1], radii[:1], np.array([0]))
     with pytest.raises(ValueError):
         tour_geometry(pts, -radii, g.order)
+
+
+def test_large_tour_path_gives_the_same_tour(monkeypatch):
+    """The path for large tours (forced here on 300 POIs) gives the matrix path's tour.
+
+    Above MATRIX_MAX the local search computes distances from coordinates and undoes rejected
+    kicks with a journal.
+    """
+    from ftop_core.planning import tour
+
+    pts = np.random.default_rng(3).uniform(0.0, 900.0, size=(300, 2))
+    small = visit_order(pts, kicks_per_node=2)
+    monkeypatch.setattr(tour, "MATRIX_MAX", 0)
+    large = visit_order(pts, kicks_per_node=2)
+    np.testing.assert_array_equal(small, large)

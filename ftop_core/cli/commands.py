@@ -178,6 +178,7 @@ PLAN_METHODS = ("ftop", "constant", "linear", "gka2019")
 def _plan_for(
     problem: Problem, method: str, observations: str = "exact",
     cruise_fractions: tuple[float, ...] = (1.0,),
+    progress: Callable[[str, float], None] | None = None,
 ) -> Plan:
     """Plan with f-TOP or one of the baselines (all return the same Plan type)."""
     if method == "ftop":
@@ -187,7 +188,7 @@ def _plan_for(
             options = PlanOptions(observations=observations, cruise_fractions=cruise_fractions)
         except ValueError as error:
             raise CommandError(str(error)) from error
-        return plan(problem, options)
+        return plan(problem, options, progress=progress)
     from ..evaluation.baselines import plan_baseline
 
     return plan_baseline(problem, method)
@@ -218,15 +219,23 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         samples_path = outputs.reserve(args.samples, "--samples") if args.samples else None
         plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
         problem = load_problem(args.problem)
+        import time
+
+        from .progress import StageProgress
+
+        progress = StageProgress(f"ftop plan: {args.problem}", sys.stderr, time.monotonic)
         try:
             result = _plan_for(problem, args.method, args.observations,
-                               tuple(args.cruise_fractions))
+                               tuple(args.cruise_fractions), progress)
         except PlanningError as error:  # the problem in the file cannot be planned: name it
             raise CommandError(f"{args.problem}: {error}") from error
+        finally:
+            progress.finish()
         save_plan(result, plan_path)
         message = (
             f"{args.output}: {args.method}, {len(problem.pois)} POIs, "
-            f"loop {result.loop_time:g} s, worst bound {result.max_variance:.6g}"
+            f"loop {result.loop_time:g} s, worst bound {result.max_variance:.6g}, "
+            f"{result.cruise_note}"
         )
         if "planning_time_s" in result.stats:
             message += f", planned in {result.stats['planning_time_s']:.2f} s"

@@ -41,6 +41,9 @@ __all__ = [
     "Vehicle",
     "Problem",
     "problem_from_dict",
+    "check_problem",
+    "RANGES",
+    "Range",
     "problem_to_dict",
     "load_problem",
     "save_problem",
@@ -55,6 +58,52 @@ POI_KEYS = ("id", "position", "radius", "process_noise", "measurement_noise")
 
 #: Bounds of a problem file: 4 MiB is some 40 000 POIs; parsing it takes seconds.
 PROBLEM_FILE_LIMITS = YamlLimits(max_bytes=4 * 1024 * 1024, max_depth=32, max_nodes=1_000_000)
+
+
+@dataclass(frozen=True)
+class Range:
+    """Accepted closed range of a problem value, its unit and why it is bounded."""
+
+    low: float
+    high: float
+    unit: str
+    why: str
+
+    def describe(self) -> str:
+        """``"0.1 to 100 m/s"``."""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.low:g} to {self.high:g}{unit}"
+
+
+_FRAME = ("a local ENU tangent plane is 0.8 km above the Earth's surface 100 km from its "
+          "origin")
+_NOISE = ("variances are in the squared units of the monitored quantity and only their "
+          "ratios matter (scaling every w and v by c scales the bound by c): choose units that "
+          "keep them in range")
+#: Accepted ranges of the values of a problem (validation refuses anything outside, naming
+#: the field, the POI, the range and the reason). Every planning stage is safe for all of it.
+RANGES: dict[str, Range] = {
+    "horizontal_position": Range(-1e5, 1e5, "m", _FRAME),
+    "vertical_position": Range(-1e4, 1e4, "m", "no multirotor flies 10 km above or below "
+                               "its frame's origin"),
+    "radius": Range(0.1, 1e4, "m", "below 0.1 m a multirotor's position error exceeds the "
+                    "disc; above 10 km a footprint is no disc in a flat frame"),
+    "process_noise": Range(1e-12, 1e12, "/s", _NOISE),
+    "measurement_noise": Range(1e-12, 1e12, "", _NOISE),
+    "noise_ratio": Range(1e-6, 1e8, "", "v f_s / w is how many samples of process noise one "
+                         "measurement is worth: below 1e-6 a measurement is exact, above 1e8 "
+                         "a POI needs more than 10 000 observations per loop before they "
+                         "count (and the filter's closed form loses precision beyond both)"),
+    "rate_hz": Range(1e-3, 1e3, "Hz", "a sensor sampling once per 1000 s to 1000 times a "
+                     "second; faster rates make loops of millions of samples"),
+    "v_max": Range(0.1, 100.0, "m/s", "multirotor speeds; slower plans loops of days"),
+    "a_max": Range(0.1, 100.0, "m/s^2", "up to about 10 g"),
+    "j_max": Range(0.1, 1e4, "m/s^3", "multirotor jerk limits"),
+    "altitude": Range(-1e4, 1e4, "m", "no multirotor flies 10 km above or below its frame's "
+                      "origin"),
+    "poi_count": Range(2, 100_000, "POIs", "planning time and memory grow linearly (about "
+                       "5 ms and 0.3 MB per POI): split larger areas between vehicles"),
+}
 
 
 class ProblemError(ValueError):
@@ -172,11 +221,77 @@ def _number(value: Any, where: str, *, positive: bool = False) -> float:
     try:
         number = float(value)
     except OverflowError:
-        raise ProblemError(f"{where}: out of range, got {short_repr(value)}") from None
+        raise ProblemError(f"{where}: {short_repr(value)} is too large for a number") from None
     if not math.isfinite(number):
         raise ProblemError(f"{where}: must be finite, got {short_repr(value)}")
     if positive and number <= 0:
         raise ProblemError(f"{where}: must be > 0, got {short_repr(value)}")
+    return number
+
+
+def _in_range(value: float, name: str, where: str) -> None:
+    """Refuse ``value`` outside ``RANGES[name]``, naming the range and why."""
+    accepted = RANGES[name]
+    if not accepted.low <= value <= accepted.high:
+        unit = f" {accepted.unit}" if accepted.unit else ""
+        raise ProblemError(
+            f"{where}: {value:.6g}{unit} is outside the accepted range "
+            f"{accepted.describe()} ({accepted.why})"
+        )
+
+
+def check_problem(problem: Problem) -> None:
+    """Refuse a problem that :func:`ftop_core.planning.plan.plan` cannot plan.
+
+    Every value must be in :data:`RANGES` (and finite), the ids unique and non-empty, the
+    regions disjoint (discs may touch). Raises :class:`ProblemError` naming the field, the POI,
+    the accepted range and why. :func:`problem_from_dict` calls it; so does ``plan()`` (for
+    problems built in code, e.g. from ROS messages).
+    """
+    count = len(problem.pois)
+    if count < 2:
+        raise ProblemError(f"pois: at least 2 POIs are needed, got {count}")
+    _in_range(count, "poi_count", "pois")
+    rate = problem.sampling_rate
+    _in_range(_finite(rate, "sampling.rate_hz"), "rate_hz", "sampling.rate_hz")
+    vehicle = problem.vehicle
+    for name in ("v_max", "a_max", "altitude"):
+        _in_range(_finite(getattr(vehicle, name), f"vehicle.{name}"), name, f"vehicle.{name}")
+    if vehicle.j_max is not None:
+        _in_range(_finite(vehicle.j_max, "vehicle.j_max"), "j_max", "vehicle.j_max")
+    seen: dict[str, int] = {}
+    for index, poi in enumerate(problem.pois):
+        where = f"pois[{index}] (id {short_repr(poi.id)})"
+        if not isinstance(poi.id, str) or poi.id == "":
+            raise ProblemError(f"pois[{index}].id: expected a non-empty string, got "
+                               f"{short_repr(poi.id)}")
+        if poi.id in seen:
+            raise ProblemError(
+                f"pois[{index}]: duplicate id {short_repr(poi.id)} (also pois[{seen[poi.id]}])")
+        seen[poi.id] = index
+        if len(poi.position) != 3:
+            raise ProblemError(f"{where}.position: expected [x, y, z] in metres")
+        for k, coordinate in enumerate(poi.position):
+            field_name = f"{where}.position[{k}]"
+            _in_range(_finite(coordinate, field_name),
+                      "horizontal_position" if k < 2 else "vertical_position", field_name)
+        _in_range(_finite(poi.radius, f"{where}.radius"), "radius", f"{where}.radius")
+        w = _finite(poi.process_noise, f"{where}.process_noise")
+        v = _finite(poi.measurement_noise, f"{where}.measurement_noise")
+        _in_range(w, "process_noise", f"{where}.process_noise")
+        _in_range(v, "measurement_noise", f"{where}.measurement_noise")
+        _in_range(v * rate / w, "noise_ratio",
+                  f"{where}: measurement_noise * rate_hz / process_noise")
+    _check_overlaps(problem.pois)
+
+
+def _finite(value: Any, where: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ProblemError(f"{where}: expected a number, got {short_repr(value)}") from None
+    if not math.isfinite(number):
+        raise ProblemError(f"{where}: must be finite, got {short_repr(value)}")
     return number
 
 
@@ -283,18 +398,14 @@ def problem_from_dict(data: Any) -> Problem:
     pois_raw = root["pois"]
     if not isinstance(pois_raw, Sequence) or isinstance(pois_raw, (str, bytes)):
         raise ProblemError(f"pois: expected a list of POIs, got {_kind(pois_raw)}")
+    limit = int(RANGES["poi_count"].high)
+    if len(pois_raw) > limit:  # before reading them all
+        raise ProblemError(f"pois: {len(pois_raw)} POIs is outside the accepted range "
+                           f"{RANGES['poi_count'].describe()} ({RANGES['poi_count'].why})")
     pois = tuple(_poi(raw, index) for index, raw in enumerate(pois_raw))
-    if len(pois) < 2:
-        raise ProblemError(f"pois: at least 2 POIs are needed, got {len(pois)}")
-    seen: dict[str, int] = {}
-    for index, poi in enumerate(pois):
-        if poi.id in seen:
-            raise ProblemError(
-                f"pois[{index}]: duplicate id {short_repr(poi.id)} (also pois[{seen[poi.id]}])"
-            )
-        seen[poi.id] = index
-    _check_overlaps(pois)
-    return Problem(pois=pois, vehicle=vehicle, sampling_rate=rate)
+    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate)
+    check_problem(problem)
+    return problem
 
 
 def problem_to_dict(problem: Problem) -> dict[str, Any]:

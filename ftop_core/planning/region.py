@@ -46,31 +46,57 @@ with a reusable solver, and only numbers change between solves.  Rules:
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from ftop_core.errors import PlanningError
 from ftop_core.planning.bspline import BEZIER_MATRIX, bezier_points, derivative_control_points
-from ftop_core.planning.socp import SocpSolver, SocpStatus
+from ftop_core.planning.socp import SocpSolver, SocpStatus, default_settings
 
 __all__ = [
     "DwellResult",
+    "HOVER_INTERVALS",
+    "HoverSolution",
     "InfeasibleRegion",
     "Limits",
     "Region",
     "RegionSolution",
     "boundary_control_points",
     "duration_lower_bound",
+    "congruence_key",
+    "feasible_trajectory",
+    "hover_halves",
+    "hover_solution",
+    "needs_hover",
     "knot_count",
     "shortest_feasible_dwell",
+    "stopping",
+    "transplant",
     "solve_region",
 ]
 
 _BOUNDARY_TOL = 1e-9  # relative tolerance on quantities fixed by the boundary conditions
+
+
+def _region_settings() -> object:
+    """Solver settings of the region SOCPs.
+
+    Feasibility about as tight as the project's default (every answer is verified anyway),
+    the duality gap looser (1e-6): the search decides feasibility and needs no optimum to
+    eight digits; this saves about 15 % of the interior-point iterations. No equilibration:
+    the problem is scaled by construction (every cone reads ``|y| <= 1``), and Clarabel keeps
+    the first problem's equilibration through data updates, so with it a solution would
+    depend on what the cached solver solved before (plans would differ in the last digits
+    between processes and runs).
+    """
+    return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-9,
+                            tol_infeas_abs=1e-7, tol_infeas_rel=1e-7, equilibrate_enable=False)
 MAX_INTERVALS = 2000  # knot intervals allowed when the geometry needs more than knot_count
 
 
@@ -155,21 +181,101 @@ class RegionSolution:
 
 
 @dataclass(frozen=True)
+class HoverSolution:
+    """A long dwell: enter, stop at the centre, hover there, leave.
+
+    Position, velocity and acceleration are continuous: both halves end or start at rest with
+    zero acceleration. Any dwell of at least ``arrive.duration + depart.duration`` is feasible
+    this way, with few knots; a single spline would need ``T |v| / r`` intervals to keep its
+    boundary control points in the disc.
+    """
+
+    arrive: RegionSolution
+    hover: float  # s at rest at the centre
+    depart: RegionSolution
+    centre: np.ndarray
+
+    status = SocpStatus.SOLVED
+
+    @property
+    def duration(self) -> float:
+        """Whole dwell, s."""
+        return self.arrive.duration + self.hover + self.depart.duration
+
+    @property
+    def feasible(self) -> bool:
+        """Always True (both halves are solved)."""
+        return True
+
+    @property
+    def solve_time_s(self) -> float:
+        """Solver time of both halves, s."""
+        return self.arrive.solve_time_s + self.depart.solve_time_s
+
+
+#: Above this many knot intervals a single spline is replaced by :class:`HoverSolution`.
+HOVER_INTERVALS = 200
+
+
+def hover_halves(region: Region, limits: Limits, *, rel_tol: float = 0.005,
+                 knot_spacing: float = 0.1) -> tuple[DwellResult, DwellResult]:
+    """Shortest arrival at rest at the disc centre and shortest departure from it."""
+    rest = np.zeros(2)
+    arrive = replace(region, p_out=region.centre, v_out=rest)
+    depart = replace(region, p_in=region.centre, v_in=rest)
+    t_max = 30.0 + 6.0 * (2.0 * region.radius / limits.v_max + 2.0 * max(
+        stopping(float(np.linalg.norm(region.v_in)), limits)[1],
+        stopping(float(np.linalg.norm(region.v_out)), limits)[1]))
+    return (shortest_feasible_dwell(arrive, limits, rel_tol=rel_tol, t_max=t_max,
+                                    knot_spacing=knot_spacing, hover=False),
+            shortest_feasible_dwell(depart, limits, rel_tol=rel_tol, t_max=t_max,
+                                    knot_spacing=knot_spacing, hover=False))
+
+
+def hover_solution(region: Region, halves: tuple[DwellResult, DwellResult],
+                   duration: float) -> HoverSolution | None:
+    """The dwell ``duration`` s as arrive + hover + depart, or None if it is too short."""
+    arrive, depart = halves[0].solution, halves[1].solution
+    hover = duration - arrive.duration - depart.duration
+    if hover < 0.0:
+        return None
+    return HoverSolution(arrive, hover, depart, region.centre.copy())
+
+
+def needs_hover(region: Region, duration: float) -> bool:
+    """True when one spline over ``duration`` s would need more than ``HOVER_INTERVALS``."""
+    speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
+    return speed > 0.0 and duration * speed / region.radius > HOVER_INTERVALS
+
+
+@dataclass(frozen=True)
 class DwellResult:
     """Result of :func:`shortest_feasible_dwell`: the solution, SOCP solves and solver time [s]."""
 
-    solution: RegionSolution
+    solution: RegionSolution | HoverSolution
     n_solves: int
     solver_time_s: float
     lower_bound: float = float("nan")
     trace: tuple[tuple[float, str], ...] = field(default=(), repr=False)
+    exponent: float = float("nan")  # p of the margin s ~ T^-p near the answer, if measured
+
+
+#: Knot-interval counts used (about 10 % apart above 14): every count is rounded up to one of
+#: these, so that a plan needs few distinct problem templates (each costs a few ms to build).
+KNOT_LADDER = (8, 9, 10, 11, 12, 13, 14, 16, 18, 20, 22, 24, 27, 30, 33, 36, 40, 44, 48, 53,
+               58, 64, 70, 77, 85, 93, 102, 112, 123, 135, 148, 163, 180, 200)
 
 
 def knot_count(duration: float, knot_spacing: float = 0.1, m_min: int = 8, m_max: int = 200) -> int:
-    """Number of knot intervals ``M = clamp(ceil(T / knot_spacing), m_min, m_max)``."""
+    """Knot intervals ``M``: ``clamp(ceil(T / knot_spacing), m_min, m_max)`` on the ladder.
+
+    Rounded up to :data:`KNOT_LADDER`, so the spacing is at most ``knot_spacing`` up to ``m_max``.
+    """
     if not duration > 0:
         raise ValueError("duration must be positive")
-    return int(min(max(math.ceil(duration / knot_spacing - 1e-9), m_min), m_max))
+    m = int(min(max(math.ceil(duration / knot_spacing - 1e-9), m_min), m_max))
+    index = bisect.bisect_left(KNOT_LADDER, m)
+    return min(KNOT_LADDER[index], m_max) if index < len(KNOT_LADDER) else m
 
 
 def boundary_control_points(region: Region, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -291,8 +397,16 @@ class _Builder:
             self.b_head.append(0.0)
         self.n_rows += 2
 
-    def head_row(self) -> None:
-        self.b_head.append(1.0)
+    def head_row(self, scale_col: int | None = None) -> None:
+        """Cone head ``1`` (``b = 1``), or the variable ``scale_col`` (the margin problem)."""
+        if scale_col is None:
+            self.b_head.append(1.0)
+        else:
+            self.rows.append(self.n_rows)
+            self.cols.append(scale_col)
+            self.vals.append(-1.0)
+            self.tags.append(_TAG_CONST)
+            self.b_head.append(0.0)
         self.n_rows += 1
 
 
@@ -302,12 +416,12 @@ class _Builder:
 #: by hundreds of MB as new problems brought new M; one paper-scenario plan of 80 or 320 POIs
 #: uses templates of 200-300 intervals in all.)
 TEMPLATE_CACHE_INTERVALS = 2_000
-_TEMPLATES: OrderedDict[tuple[int, bool], _Template] = OrderedDict()
+_TEMPLATES: OrderedDict[tuple[int, bool, bool], _Template] = OrderedDict()
 
 
-def _template(m: int, has_jerk: bool) -> _Template:
-    """The template of ``(m, has_jerk)``, from a least-recently-used cache bounded in size."""
-    key = (int(m), bool(has_jerk))
+def _template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
+    """The template of ``(m, has_jerk, margin)``, from a size-bounded least-recently-used cache."""
+    key = (int(m), bool(has_jerk), bool(margin))
     template = _TEMPLATES.get(key)
     if template is None:
         template = _build_template(*key)
@@ -319,7 +433,7 @@ def _template(m: int, has_jerk: bool) -> _Template:
     return template
 
 
-def _build_template(m: int, has_jerk: bool) -> _Template:
+def _build_template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
     if m < 4:
         raise ValueError(f"need at least 4 knot intervals, got {m}")
     fixed_index = {0: 0, 1: 1, 2: 2, m: 3, m + 1: 4, m + 2: 5}
@@ -366,12 +480,15 @@ def _build_template(m: int, has_jerk: bool) -> _Template:
     cones.append(("zero", 2 * n_eq_points))
 
     # Cones |y| <= 1 written as s = (1, y) = b - A x, i.e. A = -(dy/dx), b = (1, y_fixed).
-    def cone(terms: list[tuple[int, float]], fixed: list[tuple[int, float]]) -> None:
-        bld.head_row()
+    scale_col = 2 * n_points if margin else None
+
+    def cone(terms: list[tuple[int, float]], fixed: list[tuple[int, float]],
+             scaled: bool = False) -> None:
+        bld.head_row(scale_col if scaled else None)
         bld.point_row([(c, -v, _TAG_CONST) for c, v in terms], fixed)
         cones.append(("soc", 3))
 
-    check_rows: list[sp.csr_matrix] = []
+    check_rows: list[np.ndarray] = []
     check_kind: list[int] = []
     bez = _bezier_stencil(m)
     for i in range(bez.shape[0]):
@@ -389,24 +506,24 @@ def _build_template(m: int, has_jerk: bool) -> _Template:
             row = np.zeros(6)
             for fc, fv in fixed:
                 row[fc] += fv
-            check_rows.append(sp.csr_matrix(row[None, :]))
+            check_rows.append(row)
             check_kind.append(_KIND_POS)
     for k in range(n_v):
         if k in (0, 1, m, m + 1):  # fixed by the boundary conditions: checked directly
             row = np.zeros(6)
             row[fixed_index[k + 1]] += 1.0
             row[fixed_index[k]] -= 1.0
-            check_rows.append(sp.csr_matrix(row[None, :]))
+            check_rows.append(row)
             check_kind.append(_KIND_VEL)
         else:
             cone([(o_v + k, 1.0)], [])
     for k in range(1, m):  # A_0 = A_M = 0 by the boundary conditions
-        cone([(o_a + k, 1.0)], [])
+        cone([(o_a + k, 1.0)], [], scaled=True)
     if has_jerk:
         for k in range(n_j):
-            cone([(o_j + k, 1.0)], [])
+            cone([(o_j + k, 1.0)], [], scaled=True)
 
-    n_var = 2 * n_points
+    n_var = 2 * n_points + (1 if margin else 0)
     nnz = len(bld.vals)
     coo = sp.coo_matrix(
         (np.arange(1, nnz + 1, dtype=float), (bld.rows, bld.cols)), shape=(bld.n_rows, n_var)
@@ -418,13 +535,18 @@ def _build_template(m: int, has_jerk: bool) -> _Template:
     a_tag = np.asarray(bld.tags)[perm]
     a_pattern = sp.csc_matrix((a_base, a_ids.indices, a_ids.indptr), shape=a_ids.shape)
     b_fixed = sp.csr_matrix((bld.fix_vals, (bld.fix_rows, bld.fix_cols)), shape=(bld.n_rows, 12))
-    fixed_check = sp.kron(sp.vstack(check_rows), sp.identity(2), format="csr")
+    fixed_check = sp.csr_matrix(np.kron(np.array(check_rows), np.eye(2)))
 
     jerk_cols = 2 * o_j + np.arange(2 * n_j)
     p_diag = np.zeros(n_var)
-    p_diag[jerk_cols] = 1.0
+    q = np.zeros(n_var)
+    if margin:
+        q[scale_col] = 1.0
+    else:
+        p_diag[jerk_cols] = 1.0
     solver = SocpSolver(
-        sp.diags(p_diag, format="csc"), np.zeros(n_var), a_pattern, np.asarray(bld.b_head), cones
+        sp.diags(p_diag, format="csc"), q, a_pattern, np.asarray(bld.b_head), cones,
+        settings=_region_settings(),
     )
     return _Template(
         m=m,
@@ -454,6 +576,61 @@ def _max_violation(cps: np.ndarray, region: Region, limits: Limits, dt: float) -
     return float(worst - 1.0)
 
 
+@dataclass(frozen=True)
+class _Setup:
+    """Numbers of one region problem at one duration (shared by both SOCPs)."""
+
+    m: int
+    dt: float
+    tpl: _Template
+    first: np.ndarray
+    last: np.ndarray
+    a_data: np.ndarray
+    b: np.ndarray
+    gamma: float
+    reason: str  # non-empty: the boundary conditions alone violate a limit
+
+
+def default_intervals(region: Region, duration: float, knot_spacing: float = 0.1) -> int:
+    """Knot intervals for ``duration``: :func:`knot_count`, more when the disc is small.
+
+    The boundary control points sit ``|v| dt`` from the entry/exit point: keeping that within
+    the radius keeps long dwells in small discs feasible (up to ``MAX_INTERVALS``).
+    """
+    m = knot_count(duration, knot_spacing)
+    speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
+    if speed > 0:
+        m = max(m, min(math.ceil(duration * speed / region.radius - 1e-9), MAX_INTERVALS))
+    return m
+
+
+def _setup(region: Region, limits: Limits, duration: float, m: int, margin: bool) -> _Setup:
+    has_jerk = limits.j_max is not None
+    tpl = _template(m, has_jerk, margin)
+    dt = duration / m
+    r = region.radius
+    first, last = boundary_control_points(region, dt)
+    fixed = ((np.concatenate([first, last]) - region.centre) / r).ravel()  # 12 scaled values
+    # Quantities fixed by the boundary conditions alone (kept out of the solver).
+    vals = np.linalg.norm((tpl.fixed_check @ fixed).reshape(-1, 2), axis=1)
+    bound = np.where(tpl.fixed_check_kind == _KIND_VEL, dt * limits.v_max / r, 1.0)
+    ratio = vals / bound
+    reason = ""
+    if ratio.size and ratio.max() > 1.0 + _BOUNDARY_TOL:
+        bad = int(np.argmax(ratio))
+        what = "velocity" if tpl.fixed_check_kind[bad] == _KIND_VEL else "position (disc)"
+        reason = f"boundary conditions alone violate the {what} limit (ratio {ratio[bad]:.6g})"
+    # Scaled link coefficients: alpha = dt v_max / r, beta = dt a_max / v_max and
+    # gamma = dt j_max / a_max (jerk cps normalised by j_max) or 1 (normalised by a_max / dt).
+    alpha = dt * limits.v_max / r
+    beta = dt * limits.a_max / limits.v_max
+    gamma = dt * limits.j_max / limits.a_max if has_jerk else 1.0
+    factors = np.array([1.0, alpha, beta, gamma])
+    a_data = tpl.a_base * factors[tpl.a_tag]
+    b = tpl.b_head + tpl.b_fixed @ fixed
+    return _Setup(m, dt, tpl, first, last, a_data, b, gamma, reason)
+
+
 def solve_region(
     region: Region,
     limits: Limits,
@@ -465,7 +642,7 @@ def solve_region(
 ) -> RegionSolution:
     """Solve the minimum-jerk region SOCP for in-region duration ``duration`` [s].
 
-    ``n_intervals`` (``M >= 4``) defaults to :func:`knot_count`.  Returns a
+    ``n_intervals`` (``M >= 4``) defaults to :func:`default_intervals`.  Returns a
     :class:`RegionSolution`; status INFEASIBLE also covers boundary conditions that violate the
     limits by themselves (e.g. ``|v_in| > v_max``), with a ``reason``.  A solver answer is
     accepted only if the returned control points satisfy every hull constraint (Bezier points in
@@ -474,56 +651,25 @@ def solve_region(
     """
     if not duration > 0:
         raise ValueError("duration must be positive")
-    if n_intervals is None:
-        m = knot_count(duration, knot_spacing)
-        # The boundary control points sit |v| dt from the entry/exit point: keep that within
-        # the radius, so long dwells in small discs stay feasible (up to 2000 intervals).
-        speed = max(float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)))
-        if speed > 0:
-            m = max(m, min(math.ceil(duration * speed / region.radius - 1e-9), MAX_INTERVALS))
-    else:
-        m = int(n_intervals)
-    has_jerk = limits.j_max is not None
-    tpl = _template(m, has_jerk)
-    dt = duration / m
-    r = region.radius
-
-    first, last = boundary_control_points(region, dt)
-    fixed = ((np.concatenate([first, last]) - region.centre) / r).ravel()  # 12 scaled values
+    m = default_intervals(region, duration, knot_spacing) if n_intervals is None else int(
+        n_intervals)
+    setup = _setup(region, limits, duration, m, margin=False)
+    dt = setup.dt
 
     def fail(status: SocpStatus, reason: str, t: float = 0.0, it: int = 0) -> RegionSolution:
         return RegionSolution(status, None, dt, duration, m, t, it, reason=reason)
 
-    # Quantities fixed by the boundary conditions alone (kept out of the solver).
-    vals = np.linalg.norm((tpl.fixed_check @ fixed).reshape(-1, 2), axis=1)
-    bound = np.where(tpl.fixed_check_kind == _KIND_VEL, dt * limits.v_max / r, 1.0)
-    ratio = vals / bound
-    if ratio.size and ratio.max() > 1.0 + _BOUNDARY_TOL:
-        bad = int(np.argmax(ratio))
-        what = "velocity" if tpl.fixed_check_kind[bad] == _KIND_VEL else "position (disc)"
-        return fail(
-            SocpStatus.INFEASIBLE,
-            f"boundary conditions alone violate the {what} limit (ratio {ratio[bad]:.6g})",
-        )
-
-    # Scaled link coefficients: alpha = dt v_max / r, beta = dt a_max / v_max and
-    # gamma = dt j_max / a_max (jerk cps normalised by j_max) or 1 (normalised by a_max / dt).
-    alpha = dt * limits.v_max / r
-    beta = dt * limits.a_max / limits.v_max
-    gamma = dt * limits.j_max / limits.a_max if has_jerk else 1.0
-    factors = np.array([1.0, alpha, beta, gamma])
-    a_data = tpl.a_base * factors[tpl.a_tag]
-    b = tpl.b_head + tpl.b_fixed @ fixed
+    if setup.reason:
+        return fail(SocpStatus.INFEASIBLE, setup.reason)
     # Objective T/a_max^2 * int |jerk|^2 dt = T dt / a_max^2 * sum |j_ref J_k|^2 = M gamma^2 sum J^2
-    weight = m * gamma**2
+    weight = m * setup.gamma**2
+    tpl = setup.tpl
     p_data = np.full(tpl.jerk_cols.size, 2.0 * weight)
-
-    tpl.solver.update(P_data=p_data, A_data=a_data, b=b)
+    tpl.solver.update(P_data=p_data, A_data=setup.a_data, b=setup.b)
     res = tpl.solver.solve()
     if res.status is not SocpStatus.SOLVED:
         return fail(res.status, f"solver status {res.raw_status}", res.solve_time_s, res.iterations)
-    free = res.x[tpl.p_cols].reshape(-1, 2)
-    cps = np.concatenate([first, free * r + region.centre, last])
+    cps = _control_points(setup, res.x, region)
     viol = _max_violation(cps, region, limits, dt)
     if viol > check_tol:
         return fail(
@@ -533,15 +679,135 @@ def solve_region(
             res.iterations,
         )
     return RegionSolution(
-        SocpStatus.SOLVED,
-        cps,
-        dt,
-        duration,
-        m,
-        res.solve_time_s,
-        res.iterations,
+        SocpStatus.SOLVED, cps, dt, duration, m, res.solve_time_s, res.iterations,
         objective=res.objective,
     )
+
+
+def feasible_trajectory(region: Region, limits: Limits, duration: float, *,
+                        knot_spacing: float = 0.1) -> RegionSolution:
+    """:func:`solve_region`, or the margin SOCP's trajectory when that fails numerically.
+
+    Near the edge of feasibility (or with many knots) the minimum-jerk SOCP can stall where
+    the minimum-acceleration one (:func:`_margin`) still certifies a feasible trajectory.
+    """
+    solution = solve_region(region, limits, duration, knot_spacing=knot_spacing)
+    if solution.feasible or solution.status is SocpStatus.INFEASIBLE and solution.iterations == 0:
+        return solution
+    fallback = _margin(region, limits, duration, default_intervals(region, duration, knot_spacing))
+    if fallback.solution is not None:
+        return replace(fallback.solution, solve_time_s=solution.solve_time_s
+                       + fallback.solve_time_s)
+    return solution
+
+
+def _frame(region: Region) -> tuple[np.ndarray, float]:
+    """(rotation into the region's own frame, turn angle in rad).
+
+    In its frame the region is entered along +x and turns to +y: regions with equal radius,
+    speeds and turn are congruent.
+    """
+    direction = region.v_in if np.any(region.v_in) else region.centre - region.p_in
+    if not np.any(direction):
+        direction = np.array([1.0, 0.0])
+    u = direction / np.linalg.norm(direction)
+    rotation = np.array([[u[0], u[1]], [-u[1], u[0]]])
+    out = rotation @ (region.p_out - region.centre)
+    if out[1] < 0.0:  # mirror so that every turn is to the left
+        rotation = np.array([[1.0, 0.0], [0.0, -1.0]]) @ rotation
+    outgoing = region.v_out if np.any(region.v_out) else region.p_out - region.centre
+    cos = float(np.clip(u @ outgoing / max(np.linalg.norm(outgoing), 1e-300), -1.0, 1.0))
+    return rotation, math.acos(cos)
+
+
+def congruence_key(region: Region, t_min: float) -> tuple:
+    """Equal for regions whose dwell problems are the same up to a rigid motion."""
+    _, turn = _frame(region)
+    rounded = round(turn, 10)
+    return (region.radius, float(np.linalg.norm(region.v_in)), float(np.linalg.norm(region.v_out)),
+            float(np.linalg.norm(region.p_out - region.p_in)), rounded, t_min)
+
+
+def transplant(solution: RegionSolution | HoverSolution, source: Region, target: Region,
+               limits: Limits, check_tol: float = 1e-6) -> RegionSolution | HoverSolution | None:
+    """``source``'s trajectory moved onto the congruent ``target`` (rotation, mirror, shift).
+
+    The six boundary control points are set from ``target`` exactly; the result is checked
+    against every hull constraint again (None if it fails).
+    """
+    to_source, _ = _frame(source)
+    to_target, _ = _frame(target)
+    motion = to_target.T @ to_source  # source frame -> target frame
+
+    def moved(part: RegionSolution, part_source: Region, part_target: Region
+              ) -> RegionSolution | None:
+        points = (part.control_points - part_source.centre) @ motion.T + part_target.centre
+        first, last = boundary_control_points(part_target, part.dt)
+        points[:3], points[-3:] = first, last
+        if _max_violation(points, part_target, limits, part.dt) > check_tol:
+            return None
+        return replace(part, control_points=points, solve_time_s=0.0)
+
+    if isinstance(solution, HoverSolution):
+        rest = np.zeros(2)
+        arrive = moved(solution.arrive, replace(source, p_out=source.centre, v_out=rest),
+                       replace(target, p_out=target.centre, v_out=rest))
+        depart = moved(solution.depart, replace(source, p_in=source.centre, v_in=rest),
+                       replace(target, p_in=target.centre, v_in=rest))
+        if arrive is None or depart is None:
+            return None
+        return HoverSolution(arrive, solution.hover, depart, target.centre.copy())
+    return moved(solution, source, target)
+
+
+def _control_points(setup: _Setup, x: np.ndarray, region: Region) -> np.ndarray:
+    free = x[setup.tpl.p_cols].reshape(-1, 2)
+    return np.concatenate([setup.first, free * region.radius + region.centre, setup.last])
+
+
+@dataclass(frozen=True)
+class _Margin:
+    """Outcome of the margin SOCP at one duration.
+
+    ``scale`` is the smallest factor by which the acceleration (and jerk) limits could be
+    multiplied and the duration still be feasible (``inf`` when no factor makes it feasible, e.g.
+    the disc or the speed limit alone forbid it); the duration is feasible iff ``scale <= 1``.
+    ``solution`` is the margin SOCP's own trajectory when it is feasible (else None).
+    """
+
+    scale: float
+    solution: RegionSolution | None
+    solve_time_s: float
+
+
+def _margin(region: Region, limits: Limits, duration: float, m: int,
+            check_tol: float = 1e-6) -> _Margin:
+    """Minimise the acceleration/jerk limit scale at ``duration`` (a feasibility margin).
+
+    Same constraints as :func:`solve_region` except that every acceleration (and jerk) cone
+    reads ``|y| <= s`` with a variable ``s`` that is minimised; the speed and disc cones stay.
+    The problem is feasible whenever the speed and disc constraints can hold at all, so it
+    needs no infeasibility certificate, and ``s`` tells how far from feasible ``duration`` is:
+    acceleration scales like ``1 / T^2`` for a time-scaled path, which guides the search.
+    """
+    setup = _setup(region, limits, duration, m, margin=True)
+    if setup.reason:
+        return _Margin(math.inf, None, 0.0)
+    tpl = setup.tpl
+    tpl.solver.update(A_data=setup.a_data, b=setup.b)
+    res = tpl.solver.solve()
+    if res.status is not SocpStatus.SOLVED:
+        return _Margin(math.inf, None, res.solve_time_s)
+    scale = float(res.x[-1])
+    solution = None
+    if scale <= 1.0:
+        cps = _control_points(setup, res.x, region)
+        if _max_violation(cps, region, limits, setup.dt) <= check_tol:
+            solution = RegionSolution(SocpStatus.SOLVED, cps, setup.dt, duration, m,
+                                      res.solve_time_s, res.iterations)
+        else:
+            scale = max(scale, 1.0 + 1e-9)  # not verified: count it as infeasible
+    return _Margin(scale, solution, res.solve_time_s)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -557,31 +823,79 @@ def _reach(region: Region, point: np.ndarray, direction: np.ndarray) -> float:
     return along + math.sqrt(max(region.radius**2 - across2, 0.0))
 
 
+def stopping(speed: float, limits: Limits) -> tuple[float, float]:
+    """(shortest distance m, its time s) to stop from ``speed`` m/s along a line.
+
+    Starting with zero acceleration (the boundary state of every region), with
+    ``|a| <= a_max`` and, if given, ``|jerk| <= j_max``: the time-optimal profile ramps the
+    deceleration up and down symmetrically, so the distance is ``speed T / 2``.
+    """
+    a = limits.a_max
+    if limits.j_max is None:
+        duration = speed / a
+    else:
+        j = limits.j_max
+        duration = 2.0 * math.sqrt(speed / j) if speed <= a * a / j else speed / a + a / j
+    return 0.5 * speed * duration, duration
+
+
+def _hardest_braking_distance(speed: float, limits: Limits, duration: float) -> float:
+    """Distance (m) in ``duration`` s under the hardest deceleration, stopped at speed 0.
+
+    From zero acceleration, ``a(t) = max(-j t, -a_max)`` (or ``-a_max`` without a jerk limit)
+    is the pointwise lowest acceleration, so its speed and distance are lower bounds for any
+    admissible motion as long as its speed is positive.
+    """
+    a = limits.a_max
+    j = limits.j_max
+    ramp = 0.0 if j is None else a / j
+    lost = 0.0 if j is None else 0.5 * j * ramp * ramp  # speed lost during the ramp
+    if j is not None and speed <= lost:  # stops during the ramp
+        t = min(duration, math.sqrt(2.0 * speed / j))
+        return speed * t - j * t**3 / 6.0
+    x_ramp = 0.0 if j is None else speed * ramp - j * ramp**3 / 6.0
+    v_ramp = speed - lost
+    t = min(max(duration - ramp, 0.0), v_ramp / a)
+    if j is not None and duration <= ramp:
+        return speed * duration - j * duration**3 / 6.0
+    return x_ramp + v_ramp * t - 0.5 * a * t * t
+
+
 def dwell_impossible_reason(region: Region, limits: Limits, t_min: float) -> str | None:
     """Why no trajectory can stay ``>= t_min`` s in the disc, or None if that may be possible.
 
-    Necessary condition, exact for the motion along the entry direction u: with speed s along
-    u and ``|a| <= a_max``, the vehicle travels at least ``s^2 / (2 a_max)`` before its speed
-    along u reaches zero, and at least ``s T - a_max T^2 / 2`` in ``T <= s / a_max``. Both must
-    fit in the disc's extent along u. The same holds backwards in time for the exit. Any
-    duration is at least :func:`duration_lower_bound` (e.g. the turn ``|v_out - v_in| / a``).
+    Necessary condition, exact for the motion along the entry direction u (the components of
+    acceleration and jerk along u are within the limits too): with speed s along u, the
+    vehicle travels at least :func:`stopping` distance before its speed along u reaches zero,
+    and at least the distance of the hardest braking (``s T - a_max T^2 / 2`` without a jerk
+    limit) in ``T``. Both must fit in the disc's extent along u; when the other end's velocity
+    has no positive component along u (a turn of 90 degrees or more) the speed along u must
+    reach zero inside, so the stopping distance alone must fit. The same holds backwards in
+    time for the exit. Any duration is at least :func:`duration_lower_bound` (e.g. the turn
+    ``|v_out - v_in| / a``).
     """
     a = limits.a_max
     t_min = duration_lower_bound(region, limits, t_min)
-    for point, velocity, when in ((region.p_in, region.v_in, "entering"),
-                                  (region.p_out, -region.v_out, "leaving")):
+    for point, velocity, other, when in ((region.p_in, region.v_in, region.v_out, "entering"),
+                                         (region.p_out, -region.v_out, -region.v_in, "leaving")):
         speed = float(np.linalg.norm(velocity))
         if speed == 0.0:
             continue
         reach = _reach(region, point, velocity / speed)
-        braking = speed * speed / (2.0 * a)
+        braking, _ = stopping(speed, limits)
         if braking <= reach * (1.0 + 1e-9):
             continue
-        if t_min < speed / a and speed * t_min - 0.5 * a * t_min**2 <= reach * (1.0 + 1e-9):
+        # passing through without stopping along u works only if the other end does not
+        # move back along u (a turn of 90 degrees or more has to stop along u inside)
+        turns_back = float(other @ velocity) <= 0.0
+        if not turns_back and _hardest_braking_distance(speed, limits, t_min) <= reach * (
+                1.0 + 1e-9):
             continue
+        jerk = f", j_max {limits.j_max:g} m/s^3" if limits.j_max is not None else ""
+        why = ("it turns by 90 degrees or more, so it has to stop along that direction"
+               if turns_back else f"it cannot stay inside for {t_min:g} s without stopping")
         return (f"{when} at {speed:g} m/s the vehicle needs {braking:.3g} m to stop "
-                f"(a_max {a:g} m/s^2) but the disc extends {reach:.3g} m, and it cannot stay "
-                f"inside for {t_min:g} s without stopping")
+                f"(a_max {a:g} m/s^2{jerk}) but the disc extends {reach:.3g} m, and {why}")
     return None
 
 
@@ -590,72 +904,196 @@ def shortest_feasible_dwell(
     limits: Limits,
     t_min: float = 0.0,
     *,
-    growth: float = 1.05,
+    growth: float = 1.25,
     rel_tol: float = 0.005,
     t_max: float = 30.0,
     knot_spacing: float = 0.1,
+    guess: tuple[float, float] | None = None,
+    hover: bool = True,
+    tick: Callable[[], None] | None = None,
 ) -> DwellResult:
     """Shortest feasible in-region duration ``T >= t_min`` [s] and its trajectory.
 
     Feasibility in ``T`` is not an interval at high speed (a fast straight pass is feasible for
     ``T`` just above ``2 r / v_max``, then infeasible because the vehicle can neither slow down
-    nor turn inside the disc, then feasible again), so no bisection over the whole range is
-    done.  Instead: start at the physical lower bound :func:`duration_lower_bound`, scan upward
-    geometrically (``T <- T * growth``) until a feasible ``T`` is found, then bisect between it
-    and the previous (infeasible) scan point down to a relative width ``rel_tol``.  Feasible
-    islands narrower than one scan step can be missed.  A numerical failure of the solver is
-    treated as infeasible.  If no ``T <= t_max`` is feasible, raises :class:`InfeasibleRegion`.
+    nor turn inside the disc, then feasible again), so the search goes upward from the physical
+    lower bound :func:`duration_lower_bound` and stops at the first feasible duration it meets:
+
+    1. At the lower bound (or at ``t_min`` when the observations ask for more): the minimum-jerk
+       SOCP when ``t_min`` dominates (usually feasible there), else the margin SOCP.
+    2. Upward, guided by the margin ``s(T)`` (the factor on the acceleration/jerk limits that
+       would make ``T`` feasible; feasible iff ``s <= 1``): a time-scaled path needs
+       acceleration ``~ 1 / T^2``, so ``T s(T)`` (an exponent of 1, which overshoots) is the next
+       trial; where even unlimited acceleration cannot do it (``s = inf``) the step is
+       ``growth``.
+    3. Between the last infeasible and the first feasible trial: interpolation of ``log s``
+       against ``log T`` (bisection where a margin is infinite) until the bracket is narrower
+       than ``rel_tol`` of its upper end; then one minimum-jerk solve at the upper end (the
+       margin SOCP's own trajectory if that fails; that trajectory itself when its margin is
+       within 5 % of the limits, where the feasible set is small and both nearly coincide).
+
+    Long dwells (one spline would need more than ``HOVER_INTERVALS`` intervals) become a
+    :class:`HoverSolution` when ``hover``: stop at the centre, hover, leave. ``tick`` (no
+    arguments) is called after every SOCP; it may raise to stop the search.
+
+    ``guess = (T, p)`` (e.g. from a solved region of the same size and speeds with a similar
+    turn: its answer and margin exponent ``s ~ T^-p``) starts the search at ``T`` instead of the
+    lower bound and steps with ``p``: about 3 SOCPs instead of 4-5; islands below the guess
+    are not looked for. Feasible islands skipped by a step can be missed. A numerical failure
+    counts as infeasible. ``trace`` lists ``(T, "solved" | "infeasible" | ...)`` of every SOCP
+    (margin SOCPs by ``s <= 1``). If no ``T <= t_max`` is feasible, raises
+    :class:`InfeasibleRegion`.
     """
     if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
         raise ValueError("need growth > 1 and 0 < rel_tol < 1")
     impossible = dwell_impossible_reason(region, limits, t_min)
     if impossible is not None:
         raise InfeasibleRegion(region.poi_id, impossible)
-    t_lb = duration_lower_bound(region, limits, t_min)
-    t_lb = max(t_lb, 1e-3)
+    physical = duration_lower_bound(region, limits)
+    t_lb = max(duration_lower_bound(region, limits, t_min), 1e-3)
     n_solves = 0
     solver_time = 0.0
     trace: list[tuple[float, str]] = []
 
-    def attempt(duration: float) -> RegionSolution:
+    def exact(duration: float) -> RegionSolution:
         nonlocal n_solves, solver_time
+        if tick is not None:
+            tick()
         sol = solve_region(region, limits, duration, knot_spacing=knot_spacing)
         n_solves += 1
         solver_time += sol.solve_time_s
         trace.append((duration, sol.status.value))
         return sol
 
-    lo: float | None = None
-    found: RegionSolution | None = None
+    def margin(duration: float) -> _Margin:
+        nonlocal n_solves, solver_time
+        if tick is not None:
+            tick()
+        result = _margin(region, limits, duration,
+                         default_intervals(region, duration, knot_spacing))
+        n_solves += 1
+        solver_time += result.solve_time_s
+        trace.append((duration, "solved" if result.scale <= 1.0 else "infeasible"))
+        return result
+
+    def done(solution: RegionSolution) -> DwellResult:
+        exponent = float("nan")
+        if (lo is not None and hi is not None and math.isfinite(lo[1]) and hi[1] > 0.0
+                and lo[1] > hi[1]):
+            exponent = math.log(lo[1] / hi[1]) / math.log(hi[0] / lo[0])
+        return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace), exponent)
+
+    lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
+    hi: tuple[float, float, RegionSolution] | None = None  # smallest feasible trial
+
+    halves: tuple[DwellResult, DwellResult] | None = None
+
+    def hovering(duration: float) -> DwellResult | None:
+        """A hover solution of at least ``duration`` (and ``t_lb``) s, if it is shorter."""
+        nonlocal halves, n_solves, solver_time
+        if halves is None:
+            halves = hover_halves(region, limits, rel_tol=rel_tol, knot_spacing=knot_spacing)
+            n_solves += halves[0].n_solves + halves[1].n_solves
+            solver_time += halves[0].solver_time_s + halves[1].solver_time_s
+        shortest = halves[0].solution.duration + halves[1].solution.duration
+        solution = hover_solution(region, halves, max(duration, t_lb, shortest))
+        return None if solution is None else done(solution)  # type: ignore[arg-type]
+
+    if hover and needs_hover(region, t_lb):
+        result = hovering(t_lb)
+        if result is not None and result.solution.duration <= t_lb * (1.0 + rel_tol):
+            return result
+    if t_min >= physical:
+        first = exact(t_lb)
+        if first.feasible:
+            return done(first)
+    previous: tuple[float, float] | None = None  # the infeasible trial before it
+    blind = 2.0 * rel_tol  # step where no margin guides it; doubles while none does
     duration = t_lb
-    while duration <= t_max * (1.0 + 1e-12):
-        sol = attempt(duration)
-        if sol.feasible:
-            found = sol
+    prior = 1.0  # s ~ T^-p; p = 1 overshoots a time-scaled path's p = 2
+    guided = False
+    if guess is not None and guess[0] > t_lb * (1.0 + rel_tol) and t_min < physical:
+        duration = min(guess[0] * (1.0 + 0.4 * rel_tol), t_max)
+        if math.isfinite(guess[1]):
+            prior = min(max(guess[1], 0.3), 2.0)
+        guided = True
+    # bracket phase (regula falsi on log s against log T, Illinois-weighted, safeguarded)
+    weights = [1.0, 1.0]  # Illinois factors of log s at the low and high end
+    last_side = 0
+    widths: list[float] = []
+    while True:
+        if hover and needs_hover(region, duration):  # long: stop, hover and leave instead
+            hovered = hovering(t_lb)
+            if hovered is not None and (hi is None or hovered.solution.duration <= hi[0]):
+                return hovered
+        result = margin(duration)
+        if result.scale <= 1.0 and result.solution is not None:
+            hi = (duration, result.scale, result.solution)
+            side = 1
+        else:
+            previous, lo = lo, (duration, result.scale)
+            side = -1
+        if guided and hi is not None and lo is None and hi[0] > t_lb * (1.0 + rel_tol):
+            # feasible at the guess: step down to just below the root s = 1
+            root = hi[0] * hi[1] ** (1.0 / prior) if hi[1] > 0.0 else t_lb
+            duration = max(t_lb, min(root * (1.0 - 0.45 * rel_tol),
+                                     hi[0] * (1.0 - 0.95 * rel_tol)))
+            continue
+        if hi is not None and (lo is None or hi[0] - lo[0] <= rel_tol * hi[0]):
             break
-        lo = duration
-        if duration >= t_max:
-            break
-        duration = min(duration * growth, t_max)
-    if found is None:
-        speed = max(np.linalg.norm(region.v_in), np.linalg.norm(region.v_out))
-        raise InfeasibleRegion(
-            region.poi_id,
-            f"no feasible dwell up to {t_max:g} s with v_max={limits.v_max:g} m/s, "
-            f"a_max={limits.a_max:g} m/s^2"
-            + (f", j_max={limits.j_max:g} m/s^3" if limits.j_max is not None else "")
-            + f", r={region.radius:g} m and boundary speed {speed:g} m/s: "
-            "the turn is too sharp for the limits (cannot stop or turn inside the disc)",
-        )
-    if lo is not None:
-        hi_sol = found
-        hi = found.duration
-        while (hi - lo) > rel_tol * hi:
-            mid = 0.5 * (lo + hi)
-            sol = attempt(mid)
-            if sol.feasible:
-                hi, hi_sol = mid, sol
+        if hi is None:
+            assert lo is not None
+            if lo[0] >= t_max:
+                _raise_no_dwell(region, limits, t_max)
+            if not math.isfinite(lo[1]):
+                step = 1.0 + blind  # even unlimited acceleration cannot do it: small steps
+                blind = min(2.0 * blind, growth - 1.0)
             else:
-                lo = mid
-        found = hi_sol
-    return DwellResult(found, n_solves, solver_time, t_lb, tuple(trace))
+                exponent = prior
+                if previous is not None and math.isfinite(previous[1]) and previous[1] > lo[1]:
+                    exponent = math.log(previous[1] / lo[1]) / math.log(lo[0] / previous[0])
+                    exponent = min(max(exponent, 0.1), 2.0)
+                aim = 0.45 if guided else 2.0  # a guided search aims just above the root
+                step = max(lo[1] ** (1.0 / exponent) * (1.0 + aim * rel_tol), 1.0 + 0.5 * rel_tol)
+                step = min(step, growth)
+            duration = min(lo[0] * step, t_max)
+            continue
+        assert lo is not None
+        low, high = lo[0], hi[0]
+        if side == last_side:  # the same end moved twice: weigh the other one down
+            weights[0 if side > 0 else 1] *= 0.5
+        else:
+            weights = [1.0, 1.0]
+        last_side = side
+        widths.append(high - low)
+        if math.isfinite(lo[1]) and hi[1] > 0.0:
+            y_low, y_high = weights[0] * math.log(lo[1]), weights[1] * math.log(hi[1])
+            fraction = y_low / (y_low - y_high)
+            estimate = math.exp(math.log(low) + fraction * math.log(high / low))
+        else:
+            estimate = math.sqrt(low * high)
+        if len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]:
+            estimate = math.sqrt(low * high)  # slow progress: bisect
+        if estimate >= high * (1.0 - 0.8 * rel_tol):
+            duration = high * (1.0 - 0.95 * rel_tol)  # root near the top: close from below
+        elif estimate <= low * (1.0 + 0.8 * rel_tol):
+            duration = low * (1.0 + 0.95 * rel_tol)  # root near the bottom: close from above
+        else:
+            duration = estimate
+        duration = min(max(duration, low + 0.02 * (high - low)), high - 0.02 * (high - low))
+    if hi[1] >= 0.95:
+        return done(hi[2])
+    solution = exact(hi[0])
+    return done(solution if solution.feasible else hi[2])
+
+
+def _raise_no_dwell(region: Region, limits: Limits, t_max: float) -> None:
+    speed = max(np.linalg.norm(region.v_in), np.linalg.norm(region.v_out))
+    raise InfeasibleRegion(
+        region.poi_id,
+        f"no feasible dwell up to {t_max:g} s with v_max={limits.v_max:g} m/s, "
+        f"a_max={limits.a_max:g} m/s^2"
+        + (f", j_max={limits.j_max:g} m/s^3" if limits.j_max is not None else "")
+        + f", r={region.radius:g} m and boundary speed {speed:g} m/s: "
+        "the turn is too sharp for the limits (cannot stop or turn inside the disc)",
+    )
