@@ -179,23 +179,17 @@ def _check_count(count: int, settings: PlannerSettings, what: str) -> None:
         )
 
 
-def slower_cruise(result: Plan) -> tuple[float, bool, str]:
-    """(link speed m/s, slower-cruise fallback used, why) of a plan.
+def slower_cruise(result: Plan) -> tuple[float, float, bool, str]:
+    """(fastest link speed, slowest link speed (m/s), slower-cruise fallback used, why).
 
-    Read from ``Plan.stats`` ("cruise_speed", "cruise_candidates" of
-    :func:`ftop_core.planning.plan.plan`): the node plans with the default cruise fractions
-    (v_max only), so any candidate that failed means the fallback speeds were tried. This is
-    the one place to read a fallback field of Plan instead, once Plan carries one.
+    From the plan's link speeds and slowdowns (:class:`ftop_core.planning.planfile.Plan`):
+    the fallback slows the links into and out of a region that is infeasible at their speed.
     """
-    stats = result.stats
-    speed = float(stats.get("cruise_speed", result.v_max))
-    failed = [c for c in stats.get("cruise_candidates", ()) if "error" in c]
-    if not failed:
-        return speed, False, ""
-    return speed, True, _cut(
-        f"links flown at {speed:g} m/s instead of v_max {result.v_max:g} m/s: "
-        f"{failed[0]['error']}", 400
-    )
+    fastest = float(result.cruise_speed if result.cruise_speed is not None else result.v_max)
+    slowest = float(min(result.link_speeds)) if result.link_speeds else fastest
+    if not result.slowdowns:
+        return fastest, slowest, False, ""
+    return fastest, slowest, True, _cut(result.cruise_note, 400)
 
 
 def _cut(text: object, limit: int = MESSAGE_LIMIT) -> str:
@@ -649,12 +643,12 @@ class PlannerNode(Node):
             self._fail(report, f"planning failed: {kind}{_cut(error)}", stage="",
                        limits=resolved)
             return
-        speed, slower, why = slower_cruise(result)
+        _, _, slower, why = slower_cruise(result)
         active = published
         text = (
             f"trajectory {active.trajectory_id}: {what}, loop {result.loop_time:g} s, worst "
             f"bound {result.max_variance:.6g}, {resolved.summary()}{notes}"
-            + (f"; slower cruise: {why}" if slower else f", cruise {speed:g} m/s")
+            + (f"; slower cruise: {why}" if slower else f", {result.cruise_note}")
             + f", transition {active.trajectory.transition_duration:.3f} s, planned in "
             f"{self._last_planning_time:.2f} s ({report.reason})"
         )
@@ -788,9 +782,8 @@ class PlannerNode(Node):
             status.trajectory_id = active.trajectory_id
             status.loop_time = float(active.plan.loop_time)
             status.worst_bound = float(active.plan.max_variance)
-            status.cruise_speed, status.slower_cruise, status.slower_cruise_reason = (
-                slower_cruise(active.plan)
-            )
+            (status.cruise_speed, status.slowest_link_speed, status.slower_cruise,
+             status.slower_cruise_reason) = slower_cruise(active.plan)
         shown = limits if limits is not None else (active.resolved if active else None)
         if shown is not None:
             for name in LIMIT_NAMES:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ftop_core.planning.plan import PlanOptions
-from ftop_core.planning.problem import Problem, Vehicle
+from ftop_core.planning.problem import RANGES, Problem, Vehicle
 
 __all__ = [
     "GRAVITY",
@@ -92,15 +92,17 @@ PARAMETERS: dict[str, ParameterSpec] = {
     spec.name: spec
     for spec in (
         ParameterSpec("v_max", 16.0, "Speed limit v_max, m/s. The problem file's unless set.",
-                      0.01, 200.0),
+                      RANGES["v_max"].low, RANGES["v_max"].high),
         ParameterSpec("a_max", 17.3, "Acceleration limit a_max, m/s^2. The problem file's unless "
-                      "set.", 0.01, 500.0),
+                      "set.", RANGES["a_max"].low, RANGES["a_max"].high),
         ParameterSpec("j_max", 0.0, "Jerk limit j_max, m/s^3, 0 = none. The problem file's "
-                      "unless set.", 0.0, 1.0e5),
+                      f"unless set; else at least {RANGES['j_max'].low:g}.", 0.0,
+                      RANGES["j_max"].high),
         ParameterSpec("sampling_rate_hz", 1.0, "Sampling rate f_s of the POI observations, Hz. "
-                      "The problem file's unless set.", 0.001, 1000.0),
+                      "The problem file's unless set.", RANGES["rate_hz"].low,
+                      RANGES["rate_hz"].high),
         ParameterSpec("altitude", 20.0, "Flight altitude, m (z in frame_id). The problem file's "
-                      "unless set.", -1000.0, 10000.0),
+                      "unless set.", RANGES["altitude"].low, RANGES["altitude"].high),
         ParameterSpec("use_vehicle_limits", True, "Plan within the autopilot's limits received "
                       "on `vehicle_limits` (the smaller of the node's and the vehicle's)."),
         ParameterSpec("frame_id", "map", "Frame of the POIs and of every published position "
@@ -111,13 +113,13 @@ PARAMETERS: dict[str, ParameterSpec] = {
         ParameterSpec("problem_file_timeout_s", 30.0, "Longest time loading problem_file may "
                       "take, s.", 1.0, 600.0),
         ParameterSpec("max_pois", 5000, "PoiArrays and problem files with more POIs are "
-                      "rejected (validation memory grows with the square of the count).",
-                      2, 100000),
+                      "rejected (planning time grows about linearly: some 5 ms per POI).",
+                      2, int(RANGES["poi_count"].high)),
         ParameterSpec("planning_budget_s", 2.0, "A replanned trajectory starts (switches) at "
                       "least this long after it is published, s: the tracker's time to receive "
                       "it.", 0.1, 60.0),
         ParameterSpec("area_half_size_m", 10000.0, "POIs with |x| or |y| above this, m, are "
-                      "rejected.", 1.0, 1.0e6),
+                      "rejected.", 1.0, RANGES["horizontal_position"].high),
         ParameterSpec("path_spacing_s", 0.5, "Time between the poses of the published path, s.",
                       0.01, 10.0),
         ParameterSpec("observations_method", "exact", "Observations per POI: 'exact' (minimiser "

@@ -35,23 +35,26 @@ __all__ = [
 
 #: Largest problem file accepted, bytes (a 10 000-POI problem is about 1 MB of YAML).
 MAX_PROBLEM_FILE_BYTES = 16 * 1024 * 1024
-#: Address-space limit of the loading process, bytes (parsing YAML takes ~100x the file).
+#: Memory the loading process may use beyond its imports, bytes (YAML takes ~100x the file).
 MAX_LOADER_MEMORY_BYTES = 2 * 1024 * 1024 * 1024
 
 # Runs in the child: argv = [path, memory limit]. Writes one pickle (trusted: our own child)
-# of ("ok", Problem) or ("error", message) to stdout.
+# of ("ok", Problem) or ("error", message) to stdout. The limit is on what loading adds: the
+# address space is capped at what the imports left plus the limit.
 _CHILD = r"""
-import pickle, resource, sys
+import os, pickle, resource, sys
 path, limit = sys.argv[1], int(sys.argv[2])
-try:
-    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-except (ValueError, OSError):
-    pass
 def cut(text, size=500):
     text = str(text)
     return text if len(text) <= size else text[:size] + "... (%d characters)" % len(text)
 try:
     from ftop_core.planning.problem import ProblemError, load_problem
+    try:
+        with open("/proc/self/statm") as statm:
+            used = int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+        resource.setrlimit(resource.RLIMIT_AS, (used + limit, used + limit))
+    except (ValueError, OSError):
+        pass
     try:
         outcome = ("ok", load_problem(path))
     except ProblemError as error:

@@ -172,7 +172,7 @@ def test_help_prints_parameters_with_defaults_and_ranges_and_exits_0():
     run = subprocess.run([planner_executable(), "--help"], env=child_env(), capture_output=True,
                          text=True, timeout=60)
     assert run.returncode == 0, run.stderr
-    for expected in ("usage: planner_node", "v_max", "[0.01, 200]", "17.3", "use_vehicle_limits",
+    for expected in ("usage: planner_node", "v_max", "[0.1, 100]", "17.3", "use_vehicle_limits",
                      "planning_budget_s", "exact | gka", "exit status"):
         assert expected in run.stdout
 
@@ -180,12 +180,12 @@ def test_help_prints_parameters_with_defaults_and_ranges_and_exits_0():
 @pytest.mark.parametrize(
     ("parameters", "expected"),
     [
-        (["v_max:=-1.0"], "v_max: -1.0 is out of range [0.01, 200]"),
+        (["v_max:=-1.0"], "v_max: -1.0 is out of range [0.1, 100]"),
         (["a_max:=fast"], "a_max: expected a double, got 'fast'"),
         (["observations_method:=magic"], "observations_method"),
         (["j_max:=0.001"], "j_max: must be 0"),
         (["problem_file:=/nonexistent/problem.yaml"], "cannot read"),
-        (["problem_file:={deep}"], "nested too deeply"),
+        (["problem_file:={deep}"], "nesting depth"),
     ],
 )
 def test_invalid_configuration_at_start_up_exits_2_with_a_clear_message(
@@ -321,8 +321,14 @@ def test_the_slower_cruise_fallback_is_reported_on_status_and_logged(fresh, tmp_
     save_problem(small, tmp_path / "small.yaml")
     planner, client = fresh(f"problem_file:={tmp_path / 'small.yaml'}")
     status = client.status(lambda s: s.state == s.STATE_OK, PLAN_TIMEOUT, "ok")
-    assert status.slower_cruise and status.cruise_speed < 12.0
+    # per link: only the links into and out of the small disc are slowed
+    assert status.slower_cruise and status.slowest_link_speed < status.cruise_speed <= 12.0
     assert "'small'" in status.slower_cruise_reason and "slower cruise" in status.message
+    trajectory = client.latest_trajectory()
+    speeds = [math.hypot(s.velocity.x, s.velocity.y) for s in trajectory.segments
+              if s.type == s.TYPE_LINE]
+    assert min(speeds) == pytest.approx(status.slowest_link_speed)
+    assert max(speeds) == pytest.approx(status.cruise_speed)
     planner.wait_for_line(lambda line: "WARN" in line and "slower cruise" in line,
                           DISCOVERY_TIMEOUT)
 
@@ -494,7 +500,7 @@ def test_empty_frame_id_is_taken_as_the_planning_frame_and_logged(fresh, files):
 def test_bad_problem_files_at_run_time_fail_and_the_node_stays_responsive(fresh, files):
     planner, client = fresh(f"problem_file:={files['six'][1]}", "problem_file_timeout_s:=4.0")
     latest = client.latest_trajectory().trajectory_id
-    for name, reason in (("laughs", "longer than 4 s"), ("deep", "nested too deeply")):
+    for name, reason in (("laughs", "aliases expanded"), ("deep", "nesting depth")):
         seen = len(client.statuses)
         assert client.set(problem_file=str(files[name]))[0].successful
         # Loading is off the executor: parameters answer meanwhile.
@@ -512,18 +518,32 @@ def test_bad_problem_files_at_run_time_fail_and_the_node_stays_responsive(fresh,
     assert loaded.v_max == 12.0
 
 
-def test_infeasible_limits_fail_and_keep_the_previous_trajectory(fresh, files):
+def test_infeasible_limits_fail_and_keep_the_previous_trajectory(fresh, files, tmp_path):
     planner, client = fresh(f"problem_file:={files['six'][1]}")
     latest = client.latest_trajectory().trajectory_id
     seen = len(client.statuses)
-    assert client.set(a_max=0.01)[0].successful
+    # below the accepted range: refused by the parameter, the node runs on unchanged
+    refused = client.set(a_max=0.01)[0]
+    assert not refused.successful and "0.1" in refused.reason
+    # in range, but a 0.1 m disc cannot be entered at 25 m/s or more (a quarter of v_max, the
+    # slowest fallback) and left again with a jerk limit of 0.1 m/s^3: infeasible
+    tiny = tmp_path / "tiny.yaml"
+    tiny.write_text(
+        "sampling: {rate_hz: 1.0}\n"
+        "vehicle: {v_max: 100.0, a_max: 100.0, j_max: 0.1, altitude: 20.0}\n"
+        "pois:\n"
+        "  - {id: a, position: [0, 0, 20], radius: 0.1, process_noise: 0.5, "
+        "measurement_noise: 40}\n"
+        "  - {id: b, position: [90, 0, 20], radius: 10, process_noise: 0.5, "
+        "measurement_noise: 40}\n"
+    )
+    assert client.set(problem_file=str(tiny))[0].successful
     failed = client.status(lambda s: s.state == s.STATE_FAILED, PLAN_TIMEOUT,
                            "a failed status for infeasible limits", since=seen)
-    # 0.01 m/s^2 is below the accepted range of the problem (ftop_core's RANGES)
-    assert "infeasible" in failed.message or "accepted range" in failed.message, failed.message
-    assert failed.trajectory_id == latest and failed.a_max == 0.01
+    assert "infeasible" in failed.message and "'a'" in failed.message, failed.message
+    assert failed.trajectory_id == latest and failed.j_max == 0.1
     assert planner.alive(), planner.describe()
-    assert client.set(a_max=17.3)[0].successful
+    assert client.set(problem_file=str(files["six"][1]))[0].successful
     recovered = client.trajectory_after(latest)
     assert recovered.a_max == 17.3
 

@@ -32,9 +32,10 @@ def test_a_valid_file_loads_as_the_same_problem(tmp_path):
 @pytest.mark.parametrize(
     ("content", "words"),
     [
-        (b"pois: " + b"[" * 5000 + b"]" * 5000, "nested too deeply"),
-        (bytes(range(256)) * 8, "UnicodeDecodeError"),
-        (b"", "expected a mapping"),
+        (b"pois: " + b"[" * 5000 + b"]" * 5000, "nesting depth"),
+        (bytes(range(256)) * 8, "not UTF-8"),
+        (b"", "empty"),
+        (BOMB.encode(), "aliases expanded"),
         (b"sampling: {rate_hz: 1.0\n", "p.yaml"),
     ],
 )
@@ -47,27 +48,34 @@ def test_bad_files_give_one_error_naming_the_file(tmp_path, content, words):
     assert len(str(caught.value)) < 3000
 
 
-def test_an_alias_bomb_is_stopped_by_the_time_limit(tmp_path):
-    path = tmp_path / "bomb.yaml"
-    path.write_text(BOMB)
+def big_problem(path: Path, count: int = 30_000) -> Path:
+    """A valid problem file of ``count`` POIs on a grid (about 3 MB): slow enough to parse."""
+    lines = ["sampling: {rate_hz: 1.0}", "vehicle: {v_max: 10.0, a_max: 5.0, altitude: 10.0}",
+             "pois:"]
+    lines += [f"  - {{id: p{i}, position: [{20 * (i % 150)}, {20 * (i // 150)}, 0.0], "
+              f"radius: 5.0, process_noise: 0.5, measurement_noise: 1.0}}" for i in range(count)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_slow_file_is_stopped_by_the_time_limit(tmp_path):
+    path = big_problem(tmp_path / "big.yaml")
     began = time.monotonic()
-    with pytest.raises(ProblemError, match="longer than 2 s"):
-        load_problem_file(str(path), timeout_s=2.0)
+    with pytest.raises(ProblemError, match="longer than 0.05 s"):
+        load_problem_file(str(path), timeout_s=0.05)
     assert time.monotonic() - began < 10.0
 
 
 def test_the_memory_limit_ends_a_loader_that_grows(tmp_path):
-    path = tmp_path / "bomb.yaml"
-    path.write_text(BOMB)
-    with pytest.raises(ProblemError, match="bomb.yaml: cannot load: needs more than 200 MB"):
-        load_problem_file(str(path), timeout_s=60.0, memory_bytes=200 * 1024 * 1024)
+    path = big_problem(tmp_path / "big.yaml")
+    with pytest.raises(ProblemError, match="big.yaml: cannot load: needs more than 20 MB"):
+        load_problem_file(str(path), timeout_s=60.0, memory_bytes=20 * 1024 * 1024)
 
 
 def test_stop_kills_the_loader(tmp_path):
-    path = tmp_path / "bomb.yaml"
-    path.write_text(BOMB)
+    path = big_problem(tmp_path / "big.yaml")
     stop = threading.Event()
-    threading.Timer(0.5, stop.set).start()
+    threading.Timer(0.05, stop.set).start()
     began = time.monotonic()
     with pytest.raises(PlanCancelled):
         load_problem_file(str(path), timeout_s=60.0, stop=stop)

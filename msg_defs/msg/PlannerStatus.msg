@@ -76,9 +76,12 @@ string altitude_source
 float64 sampling_rate
 string sampling_rate_source
 
-# Speed the links of the published trajectory are flown at, m/s. slower_cruise is true when the
-# planner had to fly slower than v_max because a region was infeasible at full speed (the
-# slower-cruise fallback); slower_cruise_reason then names the POI that forced it and why.
+# Link speeds of the published trajectory, m/s: cruise_speed is the fastest link speed (at most
+# v_max; lower when slower links gave a better bound), slowest_link_speed the slowest.
+# slower_cruise is true when some links are flown slower because the region they lead into or
+# out of was infeasible at their speed (the slower-cruise fallback, applied per link);
+# slower_cruise_reason then names those POIs, their link speeds and why.
 float64 cruise_speed
+float64 slowest_link_speed
 bool slower_cruise
 string slower_cruise_reason
