@@ -1,14 +1,21 @@
 # Parameters of ftop_ros estimator_node and synthetic_field (ros2 run ftop_ros estimator_node
 # --ros-args --params-file config/estimator.yaml, or launch/estimator.launch.py). Times are seconds
-# of the node clock (use_sim_time works). Keep sampling_rate_hz equal to the planner's.
+# of the node clock (use_sim_time works).
+#
+# Precedence of sampling_rate_hz, as in planner_node (config/planner.yaml): the rate comes from
+# the `sampling` section of problem_file (also for POIs from `pois` while problem_file is set)
+# unless the parameter is set (here, with -p, or at run time); without a problem file, from the
+# default shown. Setting it here makes it win over every problem file (and can differ from the
+# rate the planner planned for), so it is left commented out: uncomment to override. The rate
+# and its source are logged and shown in the `<node>: inputs` status on /diagnostics.
 /**/estimator_node:
   ros__parameters:
     # Frame of POIs and poses (ENU). Read-only.
     frame_id: map
     # The planner's problem YAML with the POIs; empty: wait for a PoiArray on `pois`.
     problem_file: ""
-    # POI sampling rate f_s, Hz (wins over the problem file, as in planner_node).
-    sampling_rate_hz: 1.0
+    # POI sampling rate f_s, Hz (see the precedence above).
+    # sampling_rate_hz: 1.0
     # Initial variance = factor * w per POI; initial mean.
     initial_variance_factor: 100.0
     initial_mean: 0.0
@@ -40,7 +47,8 @@
   ros__parameters:
     frame_id: map
     problem_file: ""
-    sampling_rate_hz: 1.0
+    # POI sampling rate f_s, Hz: as estimator_node's (see the precedence above).
+    # sampling_rate_hz: 1.0
     seed: 0
     initial_mean: 0.0
     initial_variance_factor: 100.0

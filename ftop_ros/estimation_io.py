@@ -1,4 +1,4 @@
-"""What estimator_node and synthetic_field share: QoS, message conversions, the issue log.
+"""What estimator_node and synthetic_field share: QoS, conversions, issues, the sampling rate.
 
 Pure functions and one small class; no node. Times are integer nanoseconds of the ROS clock,
 positions metres ENU in the frame named by the ``frame_id`` parameter.
@@ -11,7 +11,7 @@ import signal
 import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import rclpy
@@ -25,6 +25,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
@@ -32,9 +33,16 @@ from std_msgs.msg import Header
 from ftop_core.estimation.estimator import InstantEstimate, PoiModel
 from ftop_core.estimation.plan_checks import PlannedMonitoring, planned_monitoring
 from ftop_core.estimation.sampling import Issue
-from ftop_core.planning.problem import Problem, Vehicle, load_problem
+from ftop_core.planning.problem import Problem, ProblemError, Vehicle, load_problem
 from ftop_core.planning.trajectory import TrajectoryFormatError
 from ftop_ros.conversions import ns_to_time, problem_from_poi_array, time_to_ns, trajectory_from_msg
+from ftop_ros.parameter_sources import (
+    SOURCE_FILE,
+    SOURCE_PARAMETER,
+    SamplingRate,
+    overridden_at_startup,
+    resolve_sampling_rate,
+)
 
 __all__ = [
     "POSE_QOS",
@@ -55,7 +63,7 @@ __all__ = [
     "float_range",
     "integer_range",
     "declare_parameters",
-    "load_pois_file",
+    "SamplingRateChoice",
     "spin_node",
 ]
 
@@ -237,13 +245,13 @@ def integer_range(low: int, high: int) -> list[IntegerRange]:
 
 
 def declare_parameters(node: Node, parameters: Mapping[str, tuple[Any, str, Any, bool]]
-                       ) -> list[str]:
+                       ) -> dict[str, str]:
     """Declare ``name -> (default, description, range, read_only)`` parameters.
 
-    A bad override (wrong type, out of range) falls back to the default; the reasons are
-    returned so that the node reports them.
+    A bad override (wrong type, out of range) falls back to the default; ``{name: reason}`` of
+    each is returned so that the node reports them (and does not count them as set).
     """
-    errors = []
+    errors: dict[str, str] = {}
     for name, (default, description, value_range, read_only) in parameters.items():
         descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only)
         if isinstance(default, bool):
@@ -259,20 +267,196 @@ def declare_parameters(node: Node, parameters: Mapping[str, tuple[Any, str, Any,
         try:
             node.declare_parameter(name, default, descriptor)
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-            errors.append(f"{name}: {error}")
+            errors[name] = str(error)
             node.declare_parameter(name, default, descriptor, ignore_override=True)
     return errors
 
 
-def load_pois_file(node: Node, path: str, sampling_rate: float) -> Problem:
-    """Load a problem file (raises ProblemError); logs when its rate differs from the node's."""
-    problem = load_problem(path)
-    if problem.sampling_rate != sampling_rate:
-        node.get_logger().warning(
-            f"{path}: sampling.rate_hz {problem.sampling_rate:g} Hz differs from the parameter "
-            f"sampling_rate_hz {sampling_rate:g} Hz; the parameter wins (as in planner_node)"
-        )
-    return problem
+T = TypeVar("T")
+
+#: A problem file change: (path, problem); ("", None) means no file.
+FileChange = tuple[str, "Problem | None"]
+
+
+class SamplingRateChoice:
+    """The problem file in force and the sampling rate of estimator_node and synthetic_field.
+
+    The rate is chosen as planner_node chooses it: ``sampling_rate_hz`` if it was set explicitly
+    (a start-up override that was accepted, or a set at run time, whatever the value), else the
+    ``sampling.rate_hz`` of the problem file in force (the last ``problem_file`` set; POIs that
+    arrive on ``pois`` keep it), else the default
+    (:func:`ftop_ros.parameter_sources.resolve_sampling_rate`). The rate and its source are
+    logged when they are decided or change; an explicit parameter that overrides a file's
+    different rate is warned about.
+
+    ``build(values, rate_hz)`` makes a node's validated settings from its parameter values and
+    a rate, or raises ValueError: a rate (a file's) that does not fit the other parameters is
+    refused like any invalid value.
+
+    Args:
+        node: the node (its start-up overrides and its logger).
+        names: the node's parameter names.
+        rejected: ``{name: reason}`` of the start-up overrides rejected at declaration (the
+            default is in force); :meth:`start` logs them.
+        issues: where a rejected problem file is reported (kind ``pois_invalid``).
+    """
+
+    def __init__(self, node: Node, names: Iterable[str], rejected: Mapping[str, str],
+                 issues: IssueLog) -> None:
+        self._logger = node.get_logger()
+        self._names = frozenset(names)
+        self._issues = issues
+        self._rejected = dict(rejected)
+        self.explicit: set[str] = overridden_at_startup(node, self._names) - set(rejected)
+        self.file_path = ""
+        self.file_problem: Problem | None = None
+        self.current: SamplingRate | None = None
+        self._loaded: dict[str, Problem] = {}  # files loaded by check(), taken by apply()
+
+    # ------------------------------------------------------------------------------ start-up
+
+    def start(self, values: Mapping[str, Any], defaults: Mapping[str, Any],
+              build: Callable[[Mapping[str, Any], float], T]) -> tuple[T, Problem | None]:
+        """The settings at start-up and the problem file's POIs (None: none or rejected).
+
+        Tried in order, the first that builds wins: the parameters with ``problem_file``; the
+        parameters without it (its rate does not fit them: the file is rejected and reported);
+        the defaults with the file; the defaults alone (the default rate fits them). With
+        defaults no override counts as set. Invalid parameters are logged as one error.
+        """
+        path = str(values["problem_file"])
+        file: tuple[str, Problem] | None = None
+        if path:
+            try:
+                file = (path, load_problem(path))
+            except ProblemError as error:
+                self._issues.report(Issue("pois_invalid", f"problem_file: {error}"))
+        hz = float(values["sampling_rate_hz"])
+        attempts = [(values, True, file)] + ([(values, True, None)] if file else [])
+        attempts += [(defaults, False, file)] + ([(defaults, False, None)] if file else [])
+        errors: list[str] = []
+        for attempt_values, overrides, attempt_file in attempts:
+            explicit = self.explicit if overrides else set()
+            rate = resolve_sampling_rate(hz, explicit, attempt_file[1] if attempt_file else None)
+            try:
+                settings = build(attempt_values, rate.hz)
+            except ValueError as error:
+                if f"{error} (sampling rate {rate})" not in errors:
+                    errors.append(f"{error} (sampling rate {rate})")
+                continue
+            break
+        else:  # pragma: no cover - the defaults always build
+            raise AssertionError(f"no settings at start-up: {errors}")
+        if file is not None and attempt_file is None:
+            self._issues.report(Issue("pois_invalid", f"problem_file {path}: its sampling rate "
+                                      f"does not fit the parameters: {errors[0]}"))
+        invalid = [f"{name}: {reason}" for name, reason in self._rejected.items()]
+        invalid += errors if not overrides else []
+        if invalid:
+            used = "every parameter at its default" if not overrides else "defaults used"
+            self._logger.error(f"invalid parameters at start-up ({used}): " + "; ".join(invalid))
+        self.explicit = set(explicit)
+        self.commit(hz, file=attempt_file if attempt_file is not None else ("", None))
+        return settings, attempt_file[1] if attempt_file is not None else None
+
+    # ------------------------------------------------------------------------------ run time
+
+    def check(self, values: Mapping[str, Any], changes: Sequence[Parameter],
+              build: Callable[[Mapping[str, Any], float], T]) -> SamplingRate:
+        """Validate a parameter change at the rate it would give; nothing is committed.
+
+        ``values`` holds every parameter's value after the change. Raises ValueError or
+        ProblemError with the reason. A new problem_file is loaded here (kept for
+        :meth:`apply`). Returns the rate the change gives.
+        """
+        file = self._file_change(changes, load=True)
+        rate = self.resolve(float(values["sampling_rate_hz"]), self._changed(changes), file)
+        try:
+            build(values, rate.hz)
+        except ValueError as error:
+            raise ValueError(f"{error} (sampling rate {rate})") from error
+        if file is not None and file[1] is not None:
+            self._loaded[file[0]] = file[1]
+        return rate
+
+    def apply(self, values: Mapping[str, Any],
+              changes: Sequence[Parameter]) -> tuple[SamplingRate, Problem | None]:
+        """Commit a change :meth:`check` accepted: (the rate now, a new problem file's POIs)."""
+        file = self._file_change(changes, load=False)
+        rate = self.commit(float(values["sampling_rate_hz"]), self._changed(changes), file)
+        return rate, file[1] if file is not None else None
+
+    def _changed(self, changes: Sequence[Parameter]) -> set[str]:
+        return {p.name for p in changes} & self._names
+
+    def _file_change(self, changes: Sequence[Parameter], load: bool) -> FileChange | None:
+        """The problem_file change among ``changes`` (None: none)."""
+        file: FileChange | None = None
+        for change in changes:
+            if change.name == "problem_file":
+                path = str(change.value)
+                if not path:
+                    file = ("", None)
+                elif load:
+                    file = (path, load_problem(path))
+                else:
+                    problem = self._loaded.pop(path, None)
+                    if problem is None:  # not expected: check() loaded it
+                        try:
+                            problem = load_problem(path)
+                        except ProblemError as error:
+                            self._issues.report(Issue("pois_invalid", f"problem_file: {error}"))
+                            return None
+                    file = (path, problem)
+        return file
+
+    # ----------------------------------------------------------------------------- the rule
+
+    def resolve(self, parameter_hz: float, changed: Iterable[str] = (),
+                file: FileChange | None = None) -> SamplingRate:
+        """The rate if ``changed`` were set and ``file`` became the problem file; changes nothing.
+
+        ``file`` None: the problem file is unchanged.
+        """
+        problem = self.file_problem if file is None else file[1]
+        return resolve_sampling_rate(parameter_hz, self.explicit | set(changed), problem)
+
+    def commit(self, parameter_hz: float, changed: Iterable[str] = (),
+               file: FileChange | None = None) -> SamplingRate:
+        """Make the changes of :meth:`resolve` and return the rate now in force (logged)."""
+        self.explicit |= set(changed)
+        if file is not None:
+            self.file_path, self.file_problem = file
+        rate = resolve_sampling_rate(parameter_hz, self.explicit, self.file_problem)
+        changed_rate, self.current = rate != self.current, rate
+        if changed_rate or (file is not None and rate.source == SOURCE_FILE):
+            self._logger.info(f"sampling rate {rate}: {self.reason()}")
+        problem = self.file_problem
+        if rate.source == SOURCE_PARAMETER and problem is not None and \
+                problem.sampling_rate != rate.hz and (changed_rate or file is not None):
+            self._logger.warning(
+                f"{self.file_path}: sampling.rate_hz {problem.sampling_rate:g} Hz differs from "
+                f"sampling_rate_hz {rate.hz:g} Hz, which was set and wins (as in planner_node)"
+            )
+        return rate
+
+    def reason(self) -> str:
+        """Why the current rate applies, in words (logs and diagnostics)."""
+        rate = self.current
+        if rate is None:
+            return "not decided yet"
+        if rate.source == SOURCE_PARAMETER:
+            return "sampling_rate_hz was set"
+        if rate.source == SOURCE_FILE:
+            return f"sampling.rate_hz of problem_file {self.file_path}"
+        return "no problem_file and sampling_rate_hz not set"
+
+    def diagnostics(self) -> dict[str, object]:
+        """Key-values for a node's ``inputs`` status: the rate, its source and why."""
+        rate = self.current
+        return {"sampling_rate_hz": rate.hz if rate is not None else math.nan,
+                "sampling_rate_source": rate.source if rate is not None else "none",
+                "sampling_rate_reason": self.reason()}
 
 
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:

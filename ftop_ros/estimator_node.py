@@ -30,9 +30,14 @@ Interfaces (relative names, so a namespace per vehicle works; QoS per topic):
   exceeds the planner's bound times ``1 + variance_margin``).
 
 POIs come from ``problem_file`` (the planner's problem YAML) or ``pois``, whichever came last; a
-new set keeps the state of every id that survives. The node's ``sampling_rate_hz`` wins over the
-file's sampling section, as in planner_node (a difference is logged); a trajectory planned for
-another rate is reported on ``/diagnostics``.
+new set keeps the state of every id that survives. The sampling rate follows planner_node's rule
+(:class:`ftop_ros.estimation_io.SamplingRateChoice`): ``sampling_rate_hz`` if it was set (``-p``,
+a parameter file or launch file, or at run time), else the ``sampling.rate_hz`` of the problem
+file in force (also for POIs from ``pois``), else the default; a parameter left at its default
+never overrides the file. The rate and its source are logged when decided or changed and shown
+in ``<node>: inputs`` (``sampling_rate_hz``, ``sampling_rate_source``); a trajectory planned for
+another rate is reported on ``/diagnostics``. A problem file whose rate does not fit the other
+parameters (``measurement_tolerance_s`` below half a sample period; 0.001-1000 Hz) is rejected.
 
 Bad input (non-finite, out-of-order or future poses, wrong frame_id, clock jumps, unknown POI
 ids, measurements without a pose, invalid POI sets or trajectories, ...) is dropped, logged
@@ -79,10 +84,10 @@ from ftop_ros.estimation_io import (
     POI_QOS,
     POSE_QOS,
     IssueLog,
+    SamplingRateChoice,
     declare_parameters,
     estimates_to_msg,
     float_range,
-    load_pois_file,
     planned_monitoring_from_msg,
     poi_models,
     position_of,
@@ -90,6 +95,7 @@ from ftop_ros.estimation_io import (
     spin_node,
     status,
 )
+from ftop_ros.parameter_sources import DEFAULT_SAMPLING_RATE_HZ, SAMPLING_RATE_RANGE_HZ
 
 __all__ = ["EstimatorNode", "PARAMETERS", "main", "settings_from_parameters"]
 
@@ -102,9 +108,9 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                  "rejected.", None, True),
     "problem_file": ("", "Problem YAML (the planner's format): its POIs are estimated from "
                      "start-up and whenever this is set. Empty: wait for `pois`.", None, False),
-    "sampling_rate_hz": (1.0, "Sampling rate f_s of the POI observations, Hz (wins over the "
-                         "problem file, as in planner_node).", float_range(0.001, 1000.0),
-                         False),
+    "sampling_rate_hz": (DEFAULT_SAMPLING_RATE_HZ, "Sampling rate f_s of the POI observations, "
+                         "Hz. The problem file's unless set (as in planner_node); the default "
+                         "only without a file.", float_range(*SAMPLING_RATE_RANGE_HZ), False),
     "initial_variance_factor": (INITIAL_VARIANCE_FACTOR, "Initial variance of a POI = this "
                                 "times its process noise w (the simulator's 100 w).",
                                 float_range(1e-9, 1e12), False),
@@ -141,8 +147,14 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
 }
 
 
-def settings_from_parameters(values: Mapping[str, Any]) -> EstimatorSettings:
-    """Validate parameter values with the core's own types; ValueError says why not."""
+def settings_from_parameters(
+    values: Mapping[str, Any], sampling_rate: float | None = None
+) -> EstimatorSettings:
+    """Validate parameter values with the core's own types; ValueError says why not.
+
+    ``sampling_rate`` (Hz) is the rate chosen by :class:`SamplingRateChoice`; None: the value of
+    ``sampling_rate_hz``. It must lie in the parameter's range, also when it is a file's.
+    """
     for name, (default, _, _, _) in PARAMETERS.items():
         value = values[name]
         if isinstance(default, float):
@@ -152,27 +164,27 @@ def settings_from_parameters(values: Mapping[str, Any]) -> EstimatorSettings:
                 raise ValueError(f"{name}: must be finite, got {value!r}")
     if not values["frame_id"]:
         raise ValueError("frame_id: must not be empty")
-    rate = float(values["sampling_rate_hz"])
-    try:
-        sampler = SamplerSettings(
-            sampling_rate=rate,
-            wait_ns=seconds_to_ns(values["measurement_wait_s"]),
-            pose_timeout_ns=seconds_to_ns(values["pose_timeout_s"]),
-            max_pose_gap_ns=seconds_to_ns(values["max_pose_gap_s"]),
-            future_tolerance_ns=seconds_to_ns(values["future_tolerance_s"]),
-            jump_threshold_ns=seconds_to_ns(values["clock_jump_threshold_s"]),
-        )
-        return EstimatorSettings(
-            sampler=sampler,
-            initial_variance_factor=float(values["initial_variance_factor"]),
-            initial_mean=float(values["initial_mean"]),
-            measurement_tolerance_ns=seconds_to_ns(values["measurement_tolerance_s"]),
-            variance_margin=float(values["variance_margin"]),
-            revisit_margin_ns=seconds_to_ns(values["revisit_margin_s"]),
-            bound_grace_loops=float(values["bound_grace_loops"]),
-        )
-    except ValueError as error:
-        raise ValueError(f"{error} (sampling_rate_hz = {rate:g})") from error
+    rate = float(values["sampling_rate_hz"] if sampling_rate is None else sampling_rate)
+    low, high = SAMPLING_RATE_RANGE_HZ
+    if not low <= rate <= high:
+        raise ValueError(f"sampling rate {rate:g} Hz is outside [{low:g}, {high:g}] Hz")
+    sampler = SamplerSettings(
+        sampling_rate=rate,
+        wait_ns=seconds_to_ns(values["measurement_wait_s"]),
+        pose_timeout_ns=seconds_to_ns(values["pose_timeout_s"]),
+        max_pose_gap_ns=seconds_to_ns(values["max_pose_gap_s"]),
+        future_tolerance_ns=seconds_to_ns(values["future_tolerance_s"]),
+        jump_threshold_ns=seconds_to_ns(values["clock_jump_threshold_s"]),
+    )
+    return EstimatorSettings(
+        sampler=sampler,
+        initial_variance_factor=float(values["initial_variance_factor"]),
+        initial_mean=float(values["initial_mean"]),
+        measurement_tolerance_ns=seconds_to_ns(values["measurement_tolerance_s"]),
+        variance_margin=float(values["variance_margin"]),
+        revisit_margin_ns=seconds_to_ns(values["revisit_margin_s"]),
+        bound_grace_loops=float(values["bound_grace_loops"]),
+    )
 
 
 class EstimatorNode(Node):
@@ -180,20 +192,16 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        startup_errors = declare_parameters(self, PARAMETERS)
+        rejected = declare_parameters(self, PARAMETERS)
         self._issues = IssueLog(self.get_logger().warning, INPUT_ISSUE_KINDS)
-        try:
-            settings = settings_from_parameters(self._parameter_values())
-        except ValueError as error:
-            startup_errors.append(str(error))
-            settings = settings_from_parameters({n: s[0] for n, s in PARAMETERS.items()})
-        if startup_errors:
-            self.get_logger().error("invalid parameters at start-up (defaults used): "
-                                    + "; ".join(startup_errors))
+        self._rate = SamplingRateChoice(self, PARAMETERS, rejected, self._issues)
+        settings, file_problem = self._rate.start(
+            self._parameter_values(), {n: s[0] for n, s in PARAMETERS.items()},
+            settings_from_parameters)
         self._settings = settings
         self._frame_id = str(self.get_parameter("frame_id").value)
         self._core = PoiEstimator(settings)
-        self._loaded_files: dict[str, Problem] = {}
+        self._plan_rate: tuple[int, float] | None = None  # (id, rate) of the last trajectory
         self._published_instants = 0
         self._poses = 0
         self._measurements_used = 0
@@ -219,14 +227,8 @@ class EstimatorNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        path = str(self.get_parameter("problem_file").value)
-        if path:
-            try:
-                problem = load_pois_file(self, path, settings.sampler.sampling_rate)
-            except ProblemError as error:
-                self._issues.report(Issue("pois_invalid", f"problem_file: {error}"))
-            else:
-                self._set_pois(problem, f"problem_file {path}")
+        if file_problem is not None:
+            self._set_pois(file_problem, f"problem_file {self._rate.file_path}")
         else:
             self.get_logger().info("waiting for POIs (set problem_file or publish on `pois`)")
 
@@ -238,21 +240,25 @@ class EstimatorNode(Node):
         return values
 
     def _validate_parameters(self, changes: list[Parameter]) -> SetParametersResult:
-        """Reject invalid values with a reason (types and ranges are checked by rclpy first)."""
+        """Reject invalid values with a reason (types and ranges are checked by rclpy first).
+
+        The settings are checked at the rate the change would give (a new problem file's own).
+        """
         try:
-            settings = settings_from_parameters(self._parameter_values(changes))
-            for change in changes:
-                if change.name == "problem_file" and change.value:
-                    self._loaded_files[change.value] = load_pois_file(
-                        self, change.value, settings.sampler.sampling_rate)
+            self._rate.check(self._parameter_values(changes), changes, settings_from_parameters)
         except (ValueError, ProblemError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, changes: list[Parameter]) -> None:
-        self._settings = settings_from_parameters(self._parameter_values())
-        self._core.set_settings(self._settings)
         names = {p.name for p in changes}
+        values = self._parameter_values()
+        before = self._rate.current
+        rate, file_problem = self._rate.apply(values, changes)
+        self._settings = settings_from_parameters(values, rate.hz)
+        self._core.set_settings(self._settings)
+        if rate != before:
+            self._check_plan_rate()
         if "check_period_s" in names:
             self._timer.cancel()
             self._timer = self.create_timer(float(self.get_parameter("check_period_s").value),
@@ -262,11 +268,8 @@ class EstimatorNode(Node):
             self._diagnostics_timer = self.create_timer(
                 float(self.get_parameter("diagnostics_period_s").value),
                 self._publish_diagnostics)
-        path = str(self.get_parameter("problem_file").value)
-        if "problem_file" in names and path:
-            problem = self._loaded_files.pop(path, None) or load_pois_file(
-                self, path, self._settings.sampler.sampling_rate)
-            self._set_pois(problem, f"problem_file {path}")
+        if file_problem is not None:
+            self._set_pois(file_problem, f"problem_file {self._rate.file_path}")
 
     # --------------------------------------------------------------------------------- inputs
 
@@ -317,18 +320,26 @@ class EstimatorNode(Node):
             self._issues.report(Issue("trajectory_invalid",
                                       f"trajectory {message.trajectory_id} ignored: {error}"))
             return
-        rate = self._settings.sampler.sampling_rate
-        if abs(plan.sampling_rate - rate) > 1e-9 * rate:
-            self._issues.report(Issue(
-                "trajectory_sampling_rate",
-                f"trajectory {plan.trajectory_id} was planned for {plan.sampling_rate:g} Hz, "
-                f"the estimator samples at {rate:g} Hz: its bound does not apply",
-            ))
+        self._plan_rate = (plan.trajectory_id, plan.sampling_rate)
+        self._check_plan_rate()
         self._core.set_plan(plan)
         self.get_logger().info(
             f"trajectory {plan.trajectory_id}: loop {plan.period:g} s from "
             f"{plan.origin_ns / 1e9:.3f} s, bounds for {len(plan.peak_variance)} POIs"
         )
+
+    def _check_plan_rate(self) -> None:
+        """Report the last trajectory if it was planned for another rate than the one in use."""
+        if self._plan_rate is None or self._rate.current is None:
+            return
+        trajectory_id, planned = self._plan_rate
+        rate = self._rate.current
+        if abs(planned - rate.hz) > 1e-9 * rate.hz:
+            self._issues.report(Issue(
+                "trajectory_sampling_rate",
+                f"trajectory {trajectory_id} was planned for {planned:g} Hz, the estimator "
+                f"samples at {rate}: its bound does not apply",
+            ))
 
     # ----------------------------------------------------------------------------- processing
 
@@ -359,11 +370,12 @@ class EstimatorNode(Node):
         counts = dict(self._issues.counts)
         inputs = status(
             DiagnosticStatus.WARN if new else DiagnosticStatus.OK, f"{name}: inputs",
-            ("bad input since the last report: "
-             + ", ".join(f"{kind} x{n}" for kind, n in sorted(new.items()))) if new else
-            "inputs ok", hardware,
+            (("bad input since the last report: "
+              + ", ".join(f"{kind} x{n}" for kind, n in sorted(new.items()))) if new else
+             "inputs ok") + f"; sampling rate {self._rate.current}", hardware,
             {**counts, "poses_accepted": self._poses, "instants_processed":
-             self._published_instants, "measurements_used": self._measurements_used},
+             self._published_instants, "measurements_used": self._measurements_used,
+             **self._rate.diagnostics()},
         )
         check = self._last_check
         if check.trajectory_id == 0:

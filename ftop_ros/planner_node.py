@@ -106,6 +106,7 @@ from ftop_ros.conversions import (
     trajectory_to_msg,
 )
 from ftop_ros.parameter_service import GuardedParameterService
+from ftop_ros.parameter_sources import overridden_at_startup
 from ftop_ros.plan_queue import CancelToken, PlanQueue
 from ftop_ros.planner_settings import (
     LIMIT_NAMES,
@@ -312,6 +313,7 @@ class PlannerNode(Node):
     def _declare_parameters(self) -> None:
         """Declare every parameter once; raise ConfigurationError listing every bad override."""
         overrides: dict[str, Parameter] = self._parameter_overrides
+        self._explicit |= overridden_at_startup(self, PARAMETERS)
         errors = []
         for spec in PARAMETERS.values():
             descriptor = ParameterDescriptor(
@@ -333,7 +335,6 @@ class PlannerNode(Node):
                 descriptor.type = ParameterType.PARAMETER_STRING
             override = overrides.get(spec.name)
             if override is not None:
-                self._explicit.add(spec.name)
                 if spec.kind == "double" and override.type_ == Parameter.Type.INTEGER:
                     overrides[spec.name] = Parameter(
                         spec.name, Parameter.Type.DOUBLE, float(override.value)

@@ -20,6 +20,14 @@ from typing import Any
 
 from ftop_core.planning.plan import PlanOptions
 from ftop_core.planning.problem import Problem, Vehicle
+from ftop_ros.parameter_sources import (
+    DEFAULT_SAMPLING_RATE_HZ,
+    SAMPLING_RATE_RANGE_HZ,
+    SOURCE_DEFAULT,
+    SOURCE_FILE,
+    SOURCE_PARAMETER,
+    value_source,
+)
 
 __all__ = [
     "GRAVITY",
@@ -44,9 +52,8 @@ GRAVITY = 9.80665
 #: Smallest jerk limit accepted (m/s^3); 0 means none.
 MIN_JERK = 0.01
 
-SOURCE_PARAMETER, SOURCE_FILE, SOURCE_DEFAULT, SOURCE_VEHICLE = (
-    "parameter", "file", "default", "vehicle"
-)
+#: Source of a limit capped by the autopilot's (the others: :mod:`ftop_ros.parameter_sources`).
+SOURCE_VEHICLE = "vehicle"
 
 
 @dataclass(frozen=True)
@@ -97,8 +104,9 @@ PARAMETERS: dict[str, ParameterSpec] = {
                       "set.", 0.01, 500.0),
         ParameterSpec("j_max", 0.0, "Jerk limit j_max, m/s^3, 0 = none. The problem file's "
                       "unless set.", 0.0, 1.0e5),
-        ParameterSpec("sampling_rate_hz", 1.0, "Sampling rate f_s of the POI observations, Hz. "
-                      "The problem file's unless set.", 0.001, 1000.0),
+        ParameterSpec("sampling_rate_hz", DEFAULT_SAMPLING_RATE_HZ, "Sampling rate f_s of the "
+                      "POI observations, Hz. The problem file's unless set.",
+                      *SAMPLING_RATE_RANGE_HZ),
         ParameterSpec("altitude", 20.0, "Flight altitude, m (z in frame_id). The problem file's "
                       "unless set.", -1000.0, 10000.0),
         ParameterSpec("use_vehicle_limits", True, "Plan within the autopilot's limits received "
@@ -306,14 +314,16 @@ def resolve_limits(
     sources: dict[str, str] = {}
     for name in LIMIT_NAMES:
         parameter = _LIMIT_PARAMETER[name]
-        if parameter in explicit:
-            number, source = settings[parameter], SOURCE_PARAMETER
-        elif file_problem is not None:
+        source = value_source(parameter, explicit, file_problem is not None)
+        if source == SOURCE_PARAMETER:
+            number = settings[parameter]
+        elif source == SOURCE_FILE:
+            assert file_problem is not None
             number = (file_problem.sampling_rate if name == "sampling_rate"
                       else getattr(file_problem.vehicle, name))
-            source = SOURCE_FILE
         else:
-            number, source = PARAMETERS[parameter].default, SOURCE_DEFAULT
+            assert source == SOURCE_DEFAULT
+            number = PARAMETERS[parameter].default
         if name == "j_max" and number is not None and float(number) == 0.0:
             number = None  # the parameter's 0 means "no jerk limit"
         values[name] = None if number is None else float(number)

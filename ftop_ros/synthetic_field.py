@@ -21,6 +21,12 @@ Interfaces (relative names):
   (ftop_msgs/PoiValues), RELIABLE, VOLATILE, depth 100; ``/diagnostics`` (bad-input counts).
 
 A new POI set keeps the value of every surviving id; new ids draw an initial value.
+
+The sampling rate is chosen as estimator_node and planner_node choose it
+(:class:`ftop_ros.estimation_io.SamplingRateChoice`): ``sampling_rate_hz`` if it was set, else
+the ``sampling.rate_hz`` of the problem file in force (also for POIs from ``pois``), else the
+default; it is logged when decided or changed and shown in ``<node>: inputs``
+(``sampling_rate_hz``, ``sampling_rate_source``).
 """
 
 from __future__ import annotations
@@ -54,10 +60,10 @@ from ftop_ros.estimation_io import (
     POI_QOS,
     POSE_QOS,
     IssueLog,
+    SamplingRateChoice,
     declare_parameters,
     float_range,
     integer_range,
-    load_pois_file,
     measurement_msg,
     position_of,
     problem_of_poi_array,
@@ -65,6 +71,7 @@ from ftop_ros.estimation_io import (
     status,
     values_msg,
 )
+from ftop_ros.parameter_sources import DEFAULT_SAMPLING_RATE_HZ, SAMPLING_RATE_RANGE_HZ
 
 __all__ = ["SyntheticFieldNode", "PARAMETERS", "main"]
 
@@ -81,8 +88,9 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "frame_id": ("map", "Frame of the POIs and poses (ENU).", None, True),
     "problem_file": ("", "Problem YAML (the planner's format) with the POIs; empty: wait for "
                      "`pois`.", None, False),
-    "sampling_rate_hz": (1.0, "Sampling rate f_s, Hz (wins over the problem file).",
-                         float_range(0.001, 1000.0), False),
+    "sampling_rate_hz": (DEFAULT_SAMPLING_RATE_HZ, "Sampling rate f_s, Hz. The problem file's "
+                         "unless set (as in planner_node); the default only without a file.",
+                         float_range(*SAMPLING_RATE_RANGE_HZ), False),
     "seed": (0, "Seed of the random generator.", integer_range(0, 2**31 - 1), True),
     "initial_mean": (0.0, "Mean of the initial values.", float_range(-1e12, 1e12), True),
     "initial_variance_factor": (INITIAL_VARIANCE_FACTOR, "Variance of a POI's initial value = "
@@ -105,10 +113,19 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
 }
 
 
-def sampler_settings(values: Mapping[str, Any]) -> SamplerSettings:
-    """Validated timing rules (ValueError says why not)."""
+def sampler_settings(values: Mapping[str, Any], sampling_rate: float | None = None
+                     ) -> SamplerSettings:
+    """Validated timing rules (ValueError says why not).
+
+    ``sampling_rate`` (Hz) is the rate chosen by :class:`SamplingRateChoice`; None: the value of
+    ``sampling_rate_hz``. It must lie in the parameter's range, also when it is a file's.
+    """
+    rate = float(values["sampling_rate_hz"] if sampling_rate is None else sampling_rate)
+    low, high = SAMPLING_RATE_RANGE_HZ
+    if not low <= rate <= high:
+        raise ValueError(f"sampling rate {rate:g} Hz is outside [{low:g}, {high:g}] Hz")
     return SamplerSettings(
-        sampling_rate=float(values["sampling_rate_hz"]),
+        sampling_rate=rate,
         wait_ns=0,
         pose_timeout_ns=seconds_to_ns(values["pose_timeout_s"]),
         max_pose_gap_ns=seconds_to_ns(values["max_pose_gap_s"]),
@@ -122,13 +139,13 @@ class SyntheticFieldNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        errors = declare_parameters(self, PARAMETERS)
-        if errors:
-            self.get_logger().error("invalid parameters at start-up (defaults used): "
-                                    + "; ".join(errors))
+        rejected = declare_parameters(self, PARAMETERS)
         self._issues = IssueLog(self.get_logger().warning, FIELD_ISSUE_KINDS)
+        self._rate = SamplingRateChoice(self, PARAMETERS, rejected, self._issues)
+        settings, file_problem = self._rate.start(
+            self._values(), {n: s[0] for n, s in PARAMETERS.items()}, sampler_settings)
         self._frame_id = str(self.get_parameter("frame_id").value)
-        self._sampler = InstantSampler(sampler_settings(self._values()))
+        self._sampler = InstantSampler(settings)
         self._field: RandomWalkField | None = None
         self._problem: Problem | None = None
         self._seed = int(self.get_parameter("seed").value)
@@ -146,7 +163,8 @@ class SyntheticFieldNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self._load_file()
+        if file_problem is not None:
+            self._set_problem(file_problem)
 
     def _values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
@@ -154,17 +172,17 @@ class SyntheticFieldNode(Node):
         return values
 
     def _validate(self, changes: list[Parameter]) -> SetParametersResult:
+        """Reject invalid values with a reason, at the rate the change would give."""
         try:
-            values = self._values(changes)
-            sampler_settings(values)
-            if any(p.name == "problem_file" and p.value for p in changes):
-                load_pois_file(self, values["problem_file"], float(values["sampling_rate_hz"]))
+            self._rate.check(self._values(changes), changes, sampler_settings)
         except (ValueError, ProblemError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
     def _apply(self, changes: list[Parameter]) -> None:
-        settings = sampler_settings(self._values())
+        values = self._values()
+        rate, file_problem = self._rate.apply(values, changes)
+        settings = sampler_settings(values, rate.hz)
         if settings.sampling_rate != self._sampler.settings.sampling_rate:
             sampler = InstantSampler(settings)
             sampler.track = self._sampler.track
@@ -174,19 +192,8 @@ class SyntheticFieldNode(Node):
                 self._field.sampling_rate = settings.sampling_rate
         else:
             self._sampler.settings = settings
-        if any(p.name == "problem_file" for p in changes):
-            self._load_file()
-
-    def _load_file(self) -> None:
-        path = str(self.get_parameter("problem_file").value)
-        if not path:
-            return
-        try:
-            problem = load_pois_file(self, path, self._sampler.settings.sampling_rate)
-        except ProblemError as error:
-            self._issues.report(Issue("pois_invalid", f"problem_file: {error}"))
-            return
-        self._set_problem(problem)
+        if file_problem is not None:
+            self._set_problem(file_problem)
 
     def _set_problem(self, problem: Problem) -> None:
         factor = float(self.get_parameter("initial_variance_factor").value)
@@ -248,10 +255,11 @@ class SyntheticFieldNode(Node):
             status=[status(
                 DiagnosticStatus.WARN if new else DiagnosticStatus.OK,
                 f"{self.get_fully_qualified_name()}: inputs",
-                ("bad input since the last report: "
-                 + ", ".join(f"{k} x{n}" for k, n in sorted(new.items()))) if new else
-                "inputs ok", self.get_namespace(),
-                {**dict(self._issues.counts), "measurements_published": self._measurements},
+                (("bad input since the last report: "
+                  + ", ".join(f"{k} x{n}" for k, n in sorted(new.items()))) if new else
+                 "inputs ok") + f"; sampling rate {self._rate.current}", self.get_namespace(),
+                {**dict(self._issues.counts), "measurements_published": self._measurements,
+                 **self._rate.diagnostics()},
             )],
         ))
 

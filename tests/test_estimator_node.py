@@ -43,8 +43,11 @@ def executable(name: str) -> str:
     return path
 
 
-def start_node(name: str, *parameters: str, params_file: Path | None = None) -> PythonChild:
+def start_node(name: str, *parameters: str, params_file: Path | None = None,
+               namespace: str = "") -> PythonChild:
     command = [executable(name), "--ros-args"]
+    if namespace:
+        command += ["-r", f"__ns:={namespace}"]
     if params_file is not None:  # before every -p: rcl lets -p win only if they all follow it
         command += ["--params-file", str(params_file)]
     command += ["-p", "use_sim_time:=true"]
@@ -528,6 +531,108 @@ def test_flying_the_plan_with_the_synthetic_field_consistent_and_at_the_bound(wo
                                                 "measurement_outside_region"))
 
 
+def shipped_parameters() -> Path:
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("ftop_ros")) / "config" / "estimator.yaml"
+
+
+def test_sampling_rate_is_the_problem_files_unless_set_as_in_the_planner(world, tmp_path):
+    """A 2 Hz problem file is estimated and measured at 2 Hz; ``-p sampling_rate_hz:=1.0`` wins.
+
+    The shipped parameter file leaves sampling_rate_hz alone; POIs arriving on `pois` keep the
+    file's rate. Each node logs its rate with the source and shows both on /diagnostics.
+    """
+    from ftop_msgs.msg import PoiEstimateArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from ftop_ros.conversions import poi_array_from_problem
+
+    base = three_pois()
+    problem = Problem(base.pois, base.vehicle, 2.0)
+    path = tmp_path / "two_hz.yaml"
+    save_problem(problem, path)
+    assert "rate_hz: 2.0" in path.read_text()
+    chunk, wait = S, 2 * S
+    common = [f"problem_file:={path}", "pose_timeout_s:=30.0", "future_tolerance_s:=30.0",
+              "clock_jump_threshold_s:=60.0"]
+    shipped = shipped_parameters()
+    field = start_node("synthetic_field", *common, params_file=shipped)
+    estimator = start_node("estimator_node", *common, f"measurement_wait_s:={wait / S}",
+                           params_file=shipped)
+    # in /p, without poses: its instants are processed pose_timeout_s after them
+    overridden = start_node("estimator_node", f"problem_file:={path}", "sampling_rate_hz:=1.0",
+                            "pose_timeout_s:=0.2", params_file=shipped, namespace="/p")
+    at_one_hz: list = []
+    world.node.create_subscription(PoiEstimateArray, "/p/estimates", at_one_hz.append,
+                                   QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        world.handshake("estimator_node", "synthetic_field", "p/estimator_node", subscribers=2)
+        world.wait(lambda: world.pois_pub.get_subscription_count() >= 2, "the pois subscriptions",
+                   DISCOVERY_TIMEOUT)
+        estimated = world.estimated_until(2.0, lag_ns=wait)
+
+        def answered(end):
+            return (estimated(end) and world.truth
+                    and _stamp(world.truth[-1].header.stamp) > end - S // 2
+                    and at_one_hz and _stamp(at_one_hz[-1].header.stamp) > end - S - S // 5)
+
+        hover = (1.0, 0.0, 20.0)  # inside a
+        world.fly(T0, T0 + 3 * S, lambda t: hover, pose_period_ns=S // 10, chunk_ns=chunk,
+                  answered=answered)
+        # POIs from `pois` (no rate in a PoiArray): the file's rate stays
+        changed = Problem(base.pois[:2], base.vehicle, 1.0)
+        world.pois_pub.publish(poi_array_from_problem(changed))
+        world.wait(lambda: logged(estimator, "POIs from `pois`") and logged(
+            field, "field of 2 POIs"), "the PoiArray to be taken")
+        switched = len(world.estimates)
+        world.fly(T0 + 3 * S + S // 10, T0 + 7 * S, lambda t: hover, pose_period_ns=S // 10,
+                  chunk_ns=chunk, answered=answered)
+        world.clock(T0 + 7 * S + wait + chunk)
+        world.wait(lambda: estimated(T0 + 7 * S + wait), "the last estimates")
+
+        def inputs(node_name):
+            statuses = [s for _, s in world.diagnostics_from(node_name) if s.name.endswith(
+                ": inputs")]
+            return statuses[-1] if statuses else None
+
+        world.wait(lambda: all(inputs(n) for n in ("estimator_node", "synthetic_field",
+                                                   "p/estimator_node")), "inputs statuses")
+        for child in (estimator, field, overridden):
+            assert child.alive(), child.describe()
+    finally:
+        for child in (estimator, field, overridden):
+            child.stop()
+
+    half = S // 2
+    stamps = [_stamp(m.header.stamp) for m in world.estimates]
+    assert stamps[0] == T0 and len(stamps) >= 14
+    assert set(np.diff(stamps)) == {half}  # 2 Hz from the file, before and after `pois`
+    assert {m.sampling_rate for m in world.estimates} == {2.0}
+    assert len(world.estimates[switched + 2].estimates) == 2  # the PoiArray was estimated
+    truth = [_stamp(m.header.stamp) for m in world.truth]
+    assert truth[0] == T0 and set(np.diff(truth)) == {half}
+    measured = [_stamp(m.header.stamp) for m in world.measurements if m.poi_id == "a"]
+    assert len(measured) >= 14 and set(np.diff(measured)) == {half}  # hovering inside a
+    assert set(measured) <= set(stamps)  # the field and the estimator share the grid
+    one_hz = [_stamp(m.header.stamp) for m in at_one_hz]
+    assert len(one_hz) >= 6 and set(np.diff(one_hz)) == {S}
+    assert {m.sampling_rate for m in at_one_hz} == {1.0}
+
+    for node_name, child, hz, source in (("estimator_node", estimator, "2", "file"),
+                                         ("synthetic_field", field, "2", "file"),
+                                         ("p/estimator_node", overridden, "1", "parameter")):
+        status = inputs(node_name)
+        values = {kv.key: kv.value for kv in status.values}
+        assert (values["sampling_rate_hz"], values["sampling_rate_source"]) == (hz, source)
+        assert f"sampling rate {hz} Hz ({source})" in status.message
+        assert logged(child, f"sampling rate {hz} Hz ({source})") == 1, child.describe()
+        assert logged(child, "sampling rate ") == 1  # decided once: `pois` changed nothing
+    reason = {kv.key: kv.value for kv in inputs("estimator_node").values}["sampling_rate_reason"]
+    assert reason == f"sampling.rate_hz of problem_file {path}"
+    assert logged(overridden, "sampling.rate_hz 2 Hz differs from sampling_rate_hz 1 Hz") == 1
+
+
 def test_bad_inputs_are_dropped_logged_once_counted_and_never_fatal(world, tmp_path):
     from builtin_interfaces.msg import Time
     from ftop_msgs.msg import PoiArray, PoiMeasurement
@@ -558,7 +663,8 @@ def test_bad_inputs_are_dropped_logged_once_counted_and_never_fatal(world, tmp_p
     def counts() -> dict[str, int]:
         statuses = [s for _, s in world.diagnostics_from("estimator_node")
                     if s.name.endswith("inputs")]
-        return {kv.key: int(kv.value) for kv in statuses[-1].values} if statuses else {}
+        return {kv.key: int(kv.value) for kv in statuses[-1].values
+                if not kv.key.startswith("sampling_rate")} if statuses else {}  # counts only
 
     def wait_counts(expected: dict[str, int], poses: bool = True) -> None:
         wait_for(lambda: all(counts().get(k, 0) >= n for k, n in expected.items()),
@@ -703,6 +809,13 @@ def test_odom_input_parameters_and_a_clean_exit(world, tmp_path):
         assert world.estimates[-1].estimates[2].observations_current_loop == 6  # c, not a
         assert world.estimates[-1].estimates[0].observations_current_loop == 0
 
+        def rate_status():
+            statuses = [s for _, s in world.diagnostics_from("estimator_node")
+                        if s.name.endswith(": inputs")]
+            values = {kv.key: kv.value for kv in statuses[-1].values}
+            return values["sampling_rate_hz"], values["sampling_rate_source"]
+
+        assert rate_status() == ("1", "file")  # the shipped file leaves sampling_rate_hz alone
         assert parameters.wait_for_services(timeout_sec=DISCOVERY_TIMEOUT)
         assert not logged(child, "invalid parameters"), child.describe()  # the shipped file
         future = parameters.get_parameters(["use_odom", "pose_timeout_s", "check_period_s"])
@@ -730,6 +843,9 @@ def test_odom_input_parameters_and_a_clean_exit(world, tmp_path):
         assert world.estimates[-1].sampling_rate == 4.0
         stamps = [_stamp(m.header.stamp) for m in world.estimates[seen:]]
         assert set(np.diff(stamps)) == {S // 4}
+        world.wait(lambda: rate_status() == ("4", "parameter"), "the rate set at run time on "
+                   "/diagnostics")
+        assert logged(child, "sampling rate 4 Hz (parameter): sampling_rate_hz was set") == 1
         assert child.alive(), child.describe()
         child.process.send_signal(signal.SIGINT)
         assert child.wait(timeout=15.0) == 0, child.describe()

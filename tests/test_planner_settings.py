@@ -8,6 +8,7 @@ import math
 import pytest
 
 from ftop_core.planning.problem import Poi, Problem, Vehicle
+from ftop_ros.parameter_sources import resolve_sampling_rate
 from ftop_ros.planner_settings import (
     GRAVITY,
     PARAMETERS,
@@ -28,6 +29,21 @@ FILE = Problem(
 
 def settings(**values):
     return settings_from_parameters({**DEFAULTS, **values})
+
+
+@pytest.mark.parametrize(("explicit", "with_file", "value"), list(itertools.product(
+    [(), ("sampling_rate_hz",), ("v_max", "problem_file")], [False, True], [0.5, 1.0, 2.0])))
+def test_estimator_and_field_choose_the_sampling_rate_as_the_planner(explicit, with_file, value):
+    """estimator_node and synthetic_field use resolve_sampling_rate: same rate, same source."""
+    file_problem = FILE if with_file else None
+    planner = resolve_limits(settings(sampling_rate_hz=value), explicit, file_problem, None)
+    estimator = resolve_sampling_rate(value, explicit, file_problem)
+    assert (estimator.hz, estimator.source) == (planner.sampling_rate,
+                                                planner.sources["sampling_rate"])
+    expected = (value, "parameter") if explicit == ("sampling_rate_hz",) else (
+        (2.0, "file") if with_file else (1.0, "default"))
+    assert (estimator.hz, estimator.source) == expected
+    assert str(estimator) == f"{expected[0]:g} Hz ({expected[1]})"
 
 
 def test_integers_are_accepted_for_doubles_and_ranges_are_enforced():
