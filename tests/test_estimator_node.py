@@ -99,8 +99,8 @@ class World:
         self.measurements: list = []
         self.node.create_subscription(PoiEstimateArray, "estimates", self.estimates.append, deep)
         self.node.create_subscription(Float64, "max_variance", self.max_variance.append, deep)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append,
-                                      deep)
+        self.diagnostics_sub = self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self.diagnostics.append, deep)
         self.node.create_subscription(PoiValues, "field_truth", self.truth.append, deep)
         self.node.create_subscription(PoiMeasurement, "measurements", self.measurements.append,
                                       deep)
@@ -149,6 +149,9 @@ class World:
                   "the nodes' pose subscriptions", DISCOVERY_TIMEOUT)
         self.wait(lambda: self.clock_pub.get_subscription_count() >= len(node_names),
                   "the nodes' /clock subscriptions", DISCOVERY_TIMEOUT)
+        # a node publishes diagnostics at T0 once (its sim-time timer fires at the first /clock)
+        self.wait(lambda: self.diagnostics_sub.get_publisher_count() >= len(node_names),
+                  "the nodes' /diagnostics publishers", DISCOVERY_TIMEOUT)
 
         def stamped_t0():
             self.clock(T0)
