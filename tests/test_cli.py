@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -241,8 +242,11 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
-    assert stdout == "" and stderr.splitlines() in (["ftop plan: interrupted"],
-                                                    ["ftop: interrupted"]), stderr
+    # one error line, after the stage progress a plan longer than a couple of seconds prints
+    *progress, last = stderr.splitlines()
+    assert stdout == "" and last in ("ftop plan: interrupted", "ftop: interrupted"), stderr
+    assert all(re.fullmatch(r"ftop plan: .*: [a-z ]+ +\d+ % \(\d+ s\)", line)
+               for line in progress), stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["problem.yaml"]
 
 

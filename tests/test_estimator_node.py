@@ -400,7 +400,11 @@ def test_flying_the_plan_with_the_synthetic_field_consistent_and_at_the_bound(wo
     period_ns = round(loop.period * S)
     path = tmp_path / "five.yaml"
     save_problem(problem, path)
-    chunk, wait = 2 * S, 4 * S  # the estimator waits two chunks for measurements
+    # the estimator waits three chunks for measurements: an instant's measurement is published
+    # while the test waits for the field's answer to its chunk, and the instant becomes due only
+    # after the field answered the next chunk too (a whole chunk of wall time for the field's
+    # measurement to reach the estimator, however loaded the machine)
+    chunk, wait = 2 * S, 6 * S
     common = [f"problem_file:={path}", f"sampling_rate_hz:={rate}", "pose_timeout_s:=30.0",
               "future_tolerance_s:=30.0", "clock_jump_threshold_s:=60.0"]
     field = start_node("synthetic_field", *common, "seed:=7")
@@ -556,7 +560,7 @@ def test_sampling_rate_is_the_problem_files_unless_set_as_in_the_planner(world, 
     path = tmp_path / "two_hz.yaml"
     save_problem(problem, path)
     assert "rate_hz: 2.0" in path.read_text()
-    chunk, wait = S, 2 * S
+    chunk, wait = S, 3 * S  # three chunks: see test_flying_the_plan_with_the_synthetic_field
     common = [f"problem_file:={path}", "pose_timeout_s:=30.0", "future_tolerance_s:=30.0",
               "clock_jump_threshold_s:=60.0"]
     shipped = shipped_parameters()

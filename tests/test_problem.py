@@ -252,9 +252,10 @@ def dense_overlap(xy, radii):
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(-100, 100), st.floats(-100, 100),
-                          st.floats(0.01, 60) | st.sampled_from([1.0, 5.0, 1e-3, 40.0])),
+                          st.floats(0.1, 60) | st.sampled_from([1.0, 5.0, 0.1, 40.0])),
                 min_size=2, max_size=25),
-       st.sampled_from([1.0, 1e-6, 1e6, 1e150]))
+       # scaled within the accepted ranges (positions |x| <= 1e5 m, radii 0.1 to 1e4 m)
+       st.sampled_from([1.0, 3.7, 100.0]))
 def test_overlap_check_finds_what_every_pair_finds(discs, scale):
     xy = np.array([(x * scale, y * scale) for x, y, _ in discs])
     radii = np.array([r * scale for _, _, r in discs])

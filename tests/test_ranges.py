@@ -115,7 +115,7 @@ def test_positions_noise_ratio_and_poi_count_are_bounded():
                                           "pois.0.process_noise": 1.0}))
     with pytest.raises(ProblemError, match="2 to 100000 POIs"):
         problem_from_dict(problem_dict(pois=[problem_dict()["pois"][0]] * 100_001))
-    with pytest.raises(ProblemError, match="an integer of about 5000 digits is too large"):
+    with pytest.raises(ProblemError, match="integer of about 5000 digits.* is too large"):
         problem_from_dict(problem_dict(**{"pois.0.radius": 10**4999}))
     # plan() checks problems made in code too (e.g. from ROS messages)
     pois = (Poi("a", (0.0, 0.0, 20.0), 10.0, 0.5, 40.0), Poi("b", (1e12, 0.0, 20.0), 10.0, 0.5,

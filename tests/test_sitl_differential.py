@@ -107,7 +107,11 @@ def session(peer: MavlinkPeer, record: dict[str, Any]) -> None:
     peer.wait(lambda: peer.last("LOCAL_POSITION_NED"), 90.0, what="LOCAL_POSITION_NED")
     first_position = peer.timed("LOCAL_POSITION_NED")[0].time
     gps = [r.time for r in peer.timed("STATUSTEXT") if "is using GPS" in r.message.text]
-    record["position_after_gps_text"] = bool(gps) and first_position >= gps[0] - 1.0
+    # STATUSTEXT goes through the autopilot's text queue, behind the streams and parameter
+    # replies: on a loaded machine the text can trail the first position by a second or more.
+    # What matters is that no position comes well before the estimate uses GPS (~40 s in).
+    record["position_after_gps_text"] = bool(gps) and first_position >= gps[0] - 5.0
+    record["gps_text_to_position_s"] = round(first_position - gps[0], 3) if gps else None
     record["guided_ack"] = peer.set_mode(GUIDED)
     record["arm_ack"] = peer.arm()
     start = time.monotonic()
@@ -240,9 +244,11 @@ def test_before_the_estimate_guided_is_taken_and_arming_in_it_fails(records):
     assert both(records, "guided_before_ready_ack") == (0, 0)
     assert both(records, "mode_guided_before_ready") == (GUIDED, GUIDED)
     assert both(records, "arm_guided_before_ready") == (4, 4)
-    for record in records.values():  # the real one names the first check that fails
-        assert any(text.startswith("Arm: ") for text in record["texts_before_ready"])
-    assert both(records, "position_after_gps_text") == (True, True)
+    for name, record in records.items():  # the real one names the first check that fails
+        assert any(text.startswith("Arm: ") for text in record["texts_before_ready"]), (
+            name, sorted(record["texts_before_ready"]))
+    assert both(records, "position_after_gps_text") == (True, True), both(
+        records, "gps_text_to_position_s")
 
 
 def test_stabilize_arms_before_the_estimate_but_cannot_take_off(records):

@@ -473,14 +473,32 @@ def test_plan_above_the_speed_limit_is_refused(flight):
     fast = ros.trajectory_after(current, predicate=lambda m: m.v_max == v_max and any(
         p.x > 80 for s in m.segments for p in s.control_points))
     refused = ros.wait_state(
-        lambda s: stamp(s) > asked and s.phase_name == "refused" and "speed" in list(
-            s.refused_quantities) and f"trajectory {fast.trajectory_id} refused" in s.last_error,
+        lambda s: stamp(s) > asked and s.phase_name == "refused"
+        and f"trajectory {fast.trajectory_id} refused" in s.last_error,
         30.0, "the fast plan refused")
-    index = list(refused.refused_quantities).index("speed")
-    assert refused.refused_values[index] > refused.refused_limits[index]
-    assert refused.refused_limits[index] == pytest.approx(vehicle.limits[0])
-    parameter = "WP_SPD" if vehicle.autopilot == "ardupilot" else "MPC_XY_VEL_MAX"
-    assert parameter in refused.last_error and "exceeds" in refused.last_error
+    # what the trajectory really uses, by dense sampling (the planner may cruise some links
+    # below v_max, so the speed need not exceed the autopilot's limit while the acceleration does)
+    from ftop_ros.conversions import trajectory_from_msg
+
+    trajectory = trajectory_from_msg(fast)
+    sample = trajectory.sample(np.linspace(
+        0.0, trajectory.transition_duration + trajectory.period, 40_000))
+    used = {"speed": np.linalg.norm(sample.velocity[:, :2], axis=1).max(),
+            "acceleration": np.linalg.norm(sample.acceleration[:, :2], axis=1).max()}
+    parameters = {"speed": ("WP_SPD", "MPC_XY_VEL_MAX"),
+                  "acceleration": ("WP_ACC", "MPC_ACC_HOR_MAX")}
+    quantities = list(refused.refused_quantities)
+    assert {"speed", "acceleration"} & set(quantities), refused.last_error
+    for quantity, limit in zip(("speed", "acceleration"), vehicle.limits, strict=True):
+        exceeds = used[quantity] > limit * 1.01
+        if used[quantity] < limit * 0.99 or exceeds:  # away from the tolerance band
+            assert (quantity in quantities) == exceeds, (quantity, used, refused.last_error)
+        if quantity in quantities:
+            index = quantities.index(quantity)
+            assert refused.refused_values[index] == pytest.approx(used[quantity], rel=1e-3)
+            assert refused.refused_limits[index] == pytest.approx(limit)
+            parameter = parameters[quantity][vehicle.autopilot != "ardupilot"]
+            assert parameter in refused.last_error and "exceeds" in refused.last_error
     flight.metrics["refused"] = refused.last_error[:200]
     # the vehicle holds (still in the guided mode)
     wait_for(lambda: flight.speed() < 0.5, 20.0, what="the vehicle holding")
