@@ -50,10 +50,12 @@ test: install
 # the installed package (keep tests/ without __init__.py for the same reason). The tests run in
 # a private network namespace with only loopback where the machine allows it
 # (tests/in_private_netns.sh; FTOP_NO_NETNS=1 turns that off).
+# tests/run_lanes.sh runs three lanes concurrently, each in its own network namespace: the
+# real-autopilot flights, the other real-time tests, and the computation at nice 19 (one lane
+# where namespaces are not available, or with FTOP_TEST_LANES=1).
 pytest: install
 	@echo "== pytest"
-	PYTHONSAFEPATH=1 tests/in_private_netns.sh $(PY) -m pytest -p no:cacheprovider $(PYTEST_ARGS) \
-		$(TEST_PATHS)
+	PYTHONSAFEPATH=1 tests/run_lanes.sh $(PY) -p no:cacheprovider $(PYTEST_ARGS) $(TEST_PATHS)
 
 # The demo sets up what is missing (venv, messages, package), then flies (about 3 minutes).
 AUTOPILOT ?= sitl_vehicle

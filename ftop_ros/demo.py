@@ -34,7 +34,6 @@ import os
 import shutil
 import signal
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -52,6 +51,7 @@ from ftop_core.evaluation.mission import (
     mission_report,
 )
 from ftop_core.planning.problem import Problem, ProblemError, load_problem
+from ftop_core.stop_signals import stop_on_signals
 from ftop_ros.launcher import Launcher, ProcessSpec, ros_args
 
 __all__ = ["main"]
@@ -390,14 +390,7 @@ def run(args: argparse.Namespace) -> int:
     frame_id = "map"
     problems = {"initial": problem, **({"replan": replan} if replan else {})}
 
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
+    stop = stop_on_signals()
 
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)

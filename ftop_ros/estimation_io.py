@@ -7,8 +7,6 @@ positions metres ENU in the frame named by the ``frame_id`` parameter.
 from __future__ import annotations
 
 import math
-import signal
-import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, TypeVar
@@ -35,6 +33,7 @@ from ftop_core.estimation.plan_checks import PlannedMonitoring, planned_monitori
 from ftop_core.estimation.sampling import Issue
 from ftop_core.planning.problem import Problem, ProblemError, Vehicle, load_problem
 from ftop_core.planning.trajectory import TrajectoryFormatError
+from ftop_core.stop_signals import stop_on_signals
 from ftop_ros.conversions import ns_to_time, problem_from_poi_array, time_to_ns, trajectory_from_msg
 from ftop_ros.parameter_sources import (
     SOURCE_FILE,
@@ -462,14 +461,7 @@ class SamplingRateChoice:
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
     """init, spin, clean shutdown (as planner_node.main: SIGINT and SIGTERM end the loop)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
+    stop = stop_on_signals()
     node = None
     executor = SingleThreadedExecutor()
     try:

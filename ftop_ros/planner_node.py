@@ -45,7 +45,6 @@ cancels the running plan and exits with status 0.
 
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
@@ -55,6 +54,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
+
+from ftop_core.stop_signals import stop_on_signals
 
 try:
     from ftop_msgs.msg import PlannerStatus, PoiArray, VehicleLimits
@@ -839,14 +840,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"{program}: error: unrecognized arguments: {' '.join(extra)} "
               f"(parameters go after --ros-args: -p NAME:=VALUE; see --help)", file=sys.stderr)
         return EXIT_CONFIGURATION_ERROR
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
+    stop = stop_on_signals()
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:  # noqa: BLE001 - malformed --ros-args

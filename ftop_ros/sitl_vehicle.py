@@ -28,7 +28,6 @@ the links close, exit 0.
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import threading
 import time
@@ -46,6 +45,7 @@ from ftop_core.cli.sitl_vehicle import build_vehicle, default_endpoints, parse_a
 from ftop_core.mavlink.endpoints import EndpointError, open_endpoint, parse_endpoint
 from ftop_core.simulation.sitl_runner import VehicleRunner
 from ftop_core.simulation.sitl_vehicle import DEFAULT_HOME, FLAVOURS
+from ftop_core.stop_signals import stop_on_signals
 
 __all__ = ["SitlVehicleNode", "main"]
 
@@ -183,14 +183,7 @@ def main(args: list[str] | None = None) -> None:
         reason = str(error).split(", at ")[0]
         print(f"{NODE_NAME}: error: {reason}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
+    stop = stop_on_signals()
     node = None
     executor = SingleThreadedExecutor()
     status = 0

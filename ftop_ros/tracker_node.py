@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import collections
 import math
-import signal
 import sys
-import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -36,6 +34,8 @@ from typing import Any
 
 import numpy as np
 import rclpy
+
+from ftop_core.stop_signals import stop_on_signals
 
 try:
     from ftop_msgs.msg import TrackerState, TrackingError, VehicleLimits
@@ -467,14 +467,7 @@ class TrackerNode(Node):
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ftop_ros tracker_node``: init, spin, on_exit, clean shutdown."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
+    stop = stop_on_signals()
     node = None
     executor = SingleThreadedExecutor()
     status = 0

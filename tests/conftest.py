@@ -8,8 +8,30 @@ from typing import Any
 import pytest
 from ros_helpers import ensure_ament_prefix_path, isolate_ros_environment
 
+# Lanes of tests/run_lanes.sh (make test runs them concurrently): the real-autopilot flights,
+# the other tests that run nodes or MAVLink peers in real time, and (unmarked) pure computation.
+SITL_MODULES = frozenset({"test_tracker_sitl"})
+ROS_MODULES = frozenset({
+    "test_demo", "test_estimator_node", "test_interfaces_doc", "test_launcher",
+    "test_mavlink_connection", "test_mavlink_endpoints", "test_mavlink_flight",
+    "test_planner_node", "test_planner_node_fuzz", "test_ros_domains", "test_ros_messages",
+    "test_sitl_differential", "test_sitl_vehicle", "test_sitl_vehicle_commands",
+    "test_sitl_vehicle_px4", "test_tracker_node",
+})
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        module = item.path.stem
+        if module in SITL_MODULES:
+            item.add_marker(pytest.mark.sitl)
+        if module in SITL_MODULES or module in ROS_MODULES:
+            item.add_marker(pytest.mark.ros)
+
 
 def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "sitl: flies a real autopilot SITL (lane sitl)")
+    config.addinivalue_line("markers", "ros: runs nodes or MAVLink peers in real time")
     # Before any rclpy.init in this process: the caller's ROS_DOMAIN_ID, or a free one claimed
     # for this run (unique on this machine, <= 232 for Fast DDS); discovery on loopback.
     # Child processes inherit both settings through os.environ.

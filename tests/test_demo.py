@@ -32,33 +32,43 @@ def demo_command(output: Path, *extra: str) -> list[str]:
             "--output", str(output), "--timeout", "240", "--progress-interval", "10", *extra]
 
 
-def running_nodes() -> list[str]:
-    """Command lines of ftop node processes of this machine (our own namespace's children)."""
+def demo_env(token: str) -> dict[str, str]:
+    """The children's environment, marked with ``token``.
+
+    Every process the demo starts inherits it, so that what it leaves behind is found even
+    after re-parenting, and other ftop processes on the machine (a concurrent test lane) are
+    not mistaken for its own.
+    """
+    return {**child_env(), "FTOP_TEST_DEMO_TOKEN": token}
+
+
+def running_nodes(token: str) -> list[str]:
+    """Command lines of the ftop node processes whose environment carries ``token``."""
+    marker = f"FTOP_TEST_DEMO_TOKEN={token}".encode()
     found = []
     for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
+        if not entry.name.isdigit() or entry.name == str(os.getpid()):
             continue
         try:
             command = (entry / "cmdline").read_bytes().split(b"\0")
+            environment = (entry / "environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        text = " ".join(part.decode(errors="replace") for part in command)
+        if marker not in environment:
+            continue
         if any(Path(part.decode(errors="replace")).name in NODES for part in command[:2]):
-            if str(os.getpid()) != entry.name:
-                found.append(text)
+            found.append(" ".join(part.decode(errors="replace") for part in command))
     return found
 
 
 @pytest.fixture
-def no_nodes_before():
-    before = running_nodes()
-    if before:
-        pytest.skip(f"ftop nodes already running here, cannot check for leftovers: {before}")
+def token(tmp_path) -> str:
+    return f"{os.getpid()}-{time.monotonic_ns()}-{tmp_path.name}"
 
 
-def test_one_loop_of_a_small_mission_meets_its_plan(tmp_path, no_nodes_before):
+def test_one_loop_of_a_small_mission_meets_its_plan(tmp_path, token):
     output = tmp_path / "demo"
-    result = subprocess.run(demo_command(output), env=child_env(), capture_output=True,
+    result = subprocess.run(demo_command(output), env=demo_env(token), capture_output=True,
                             text=True, timeout=300)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text
@@ -73,18 +83,18 @@ def test_one_loop_of_a_small_mission_meets_its_plan(tmp_path, no_nodes_before):
     assert all(code == 0 for code in report["process_exit_codes"].values()), report
     assert (output / "mission.png").read_bytes()[:4] == b"\x89PNG"
     assert "[tracker]" in (output / "processes.log").read_text()
-    assert running_nodes() == []
+    assert running_nodes(token) == []
 
 
-def test_sigint_stops_every_process_and_exits_130(tmp_path, no_nodes_before):
+def test_sigint_stops_every_process_and_exits_130(tmp_path, token):
     output = tmp_path / "demo"
-    with PythonChild.from_command(demo_command(output), env=child_env()) as demo:
+    with PythonChild.from_command(demo_command(output), env=demo_env(token)) as demo:
         demo.wait_for_line(lambda line: "taking_off" in line or "joining" in line
                            or "tracking" in line, timeout=120)
         demo.process.send_signal(signal.SIGINT)
         code = demo.wait(timeout=60)
         assert code == 130, demo.describe()
     deadline = time.monotonic() + 10
-    while running_nodes() and time.monotonic() < deadline:
+    while running_nodes(token) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert running_nodes() == []
+    assert running_nodes(token) == []

@@ -54,6 +54,17 @@ def test_quick_experiment_writes_csv_markdown_and_plot(tmp_path, capsys):
     assert (out / "fig7.png").stat().st_size > 10_000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["flights"] == len(records) and summary["simulation_wall_per_flight_hour"] > 0
+    # traceable: the code that made the numbers (the checkout pytest runs in)
+    import subprocess
+
+    import ftop_core
+
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True)
+    assert summary["source"]["ftop_version"] == ftop_core.__version__
+    assert summary["source"]["commit"] == (head.stdout.strip() if head.returncode == 0 else None)
+    if summary["source"]["commit"]:
+        assert f"commit {summary['source']['commit']}" in table
+    assert experiments.source_revision(tmp_path)["commit"] is None  # not a checkout
 
 
 def test_a_failing_planner_is_reported_and_the_sweep_goes_on(tmp_path, monkeypatch):

@@ -214,6 +214,55 @@ class Flight:
         self.tracker: PythonChild | None = None
         self.metrics: dict[str, object] = {}
         self.tracking_since = 0.0
+        self.first_tracking = None  # the first `tracking` state after the auto start
+        self.planner_modified = False  # a test changed the planner's limits
+
+    def tracker_alive(self) -> bool:
+        return self.tracker is not None and self.tracker.process.poll() is None
+
+    def ensure_tracking(self) -> None:
+        """Bring the session back to a tracked trajectory within the module's limits.
+
+        Whatever an earlier test left (a killed or stopped tracker, a refused plan, other
+        limits), or none: every test starts from a vehicle tracking the latest trajectory, so
+        that each passes alone and in any order. Sets ``tracking_since`` when it had to act.
+        """
+        ros = self.ros
+        last = ros.states[-1] if ros.states else None
+        if (self.tracker_alive() and not self.planner_modified and last is not None
+                and last.phase_name == "tracking"):
+            return
+        asked = time.time()
+        if self.planner_modified:
+            # one change at a time, each planned before the next (no race between two replans)
+            current = ros.trajectories[-1][1].trajectory_id if ros.trajectories else 0
+            ros.set_planner(**LIMITS, use_vehicle_limits=True)
+            current = ros.trajectory_after(
+                current, predicate=lambda m: m.v_max <= LIMITS["v_max"]).trajectory_id
+            ros.publish_pois(POIS)
+            ros.trajectory_after(current)
+            self.planner_modified = False
+        if not self.tracker_alive():
+            # an ArduCopter that flew before is still GUIDED, armed and airborne (GUID_TIMEOUT
+            # or on_exit hold): a tracker without auto_start joins it; PX4 left OFFBOARD (or
+            # landed) and needs one that takes over
+            rejoin = self.tracker is not None and self.vehicle.rejoins_without_auto_start
+            self.start_tracker(auto_start=not rejoin,
+                               url=(self.vehicle.alternate_url or None) if rejoin else None)
+
+        def tracking_latest(state) -> bool:
+            return (stamp(state) > asked and state.phase_name == "tracking"
+                    and state.trajectory_id == ros.trajectories[-1][1].trajectory_id)
+
+        tracking = ros.wait_state(tracking_latest, START_TIMEOUT[self.vehicle.name] + 30.0,
+                                  "tracking the latest trajectory (restored for this test)")
+        self.tracking_since = stamp(tracking)
+
+    def kill_tracker(self) -> float:
+        """SIGKILL the tracker; the time it died (s since the epoch)."""
+        self.tracker.process.send_signal(signal.SIGKILL)
+        self.tracker.wait(10.0)
+        return time.time()
 
     def start_planner(self):
         path = self.scratch / "problem.yaml"
@@ -282,7 +331,13 @@ def flight(request, tmp_path_factory, module_context):
         session = Flight(vehicle, observer, ros, scratch)
         try:
             session.start_planner()
+            started = time.time()
             session.start_tracker(auto_start=True)
+            first = ros.wait_state(lambda s: s.phase_name == "tracking",
+                                   START_TIMEOUT[vehicle.name], "phase tracking after auto start")
+            session.metrics["start_to_tracking_s"] = round(time.time() - started, 1)
+            session.first_tracking = first
+            session.tracking_since = stamp(first)
             yield session
         finally:
             for child in (session.tracker, session.planner):
@@ -290,6 +345,13 @@ def flight(request, tmp_path_factory, module_context):
                     child.stop()
             ros.close()
             print(f"\n{request.param} metrics: {session.metrics}")
+
+
+@pytest.fixture
+def tracking(flight):
+    """The session with the vehicle tracking the latest trajectory (see Flight.ensure_tracking)."""
+    flight.ensure_tracking()
+    return flight
 
 
 def phases(flight, since=0.0):
@@ -305,12 +367,9 @@ def stamp(message) -> float:
 
 
 def test_auto_start_takes_off_and_joins(flight):
+    # the module's fixture started the tracker with auto_start and waited for `tracking`
     vehicle, ros = flight.vehicle, flight.ros
-    started = time.time()
-    tracking = ros.wait_state(lambda s: s.phase_name == "tracking",
-                              START_TIMEOUT[vehicle.name], "phase tracking after auto start")
-    flight.metrics["start_to_tracking_s"] = round(time.time() - started, 1)
-    flight.tracking_since = stamp(tracking)
+    tracking = flight.first_tracking
     seen = phases(flight)
     assert seen.index("taking_off") < seen.index("joining") < seen.index("tracking"), seen
     assert tracking.autopilot == vehicle.autopilot and tracking.mode == vehicle.guided_mode
@@ -325,11 +384,14 @@ def test_auto_start_takes_off_and_joins(flight):
     assert limits.autopilot == vehicle.autopilot
     assert (limits.v_max, limits.a_max) == pytest.approx(vehicle.limits)
     assert limits.lean_angle_max > 0 and limits.j_max > 0
-    # the altitude was reached and held: the observer sees the vehicle at ALTITUDE
-    assert enu(flight.observer.last("position").values)[2] == pytest.approx(ALTITUDE, abs=1.0)
+    # the altitude was reached and held: the observer saw the vehicle at ALTITUDE when it
+    # began tracking
+    around = flight.positions(stamp(tracking) - 0.5, stamp(tracking) + 0.5)
+    assert around and all(p[2] == pytest.approx(ALTITUDE, abs=1.0) for _, p, _ in around)
 
 
-def test_one_loop_is_tracked_within_one_metre(flight):
+def test_one_loop_is_tracked_within_one_metre(tracking):
+    flight = tracking
     ros, observer = flight.ros, flight.observer
     trajectory = ros.trajectories[-1][1]
     start = flight.tracking_since
@@ -378,7 +440,8 @@ def test_one_loop_is_tracked_within_one_metre(flight):
         assert modes and all((m >> 16) & 0xFF == 6 for m in modes), "OFFBOARD not held"
 
 
-def test_replan_is_flown_without_a_jump(flight):
+def test_replan_is_flown_without_a_jump(tracking):
+    flight = tracking
     ros = flight.ros
     from ftop_ros.conversions import time_to_ns
 
@@ -408,11 +471,10 @@ def test_replan_is_flown_without_a_jump(flight):
     assert rms <= 1.0
 
 
-def test_killed_tracker_stops_or_fails_safe(flight):
+def test_killed_tracker_stops_or_fails_safe(tracking):
+    flight = tracking
     vehicle = flight.vehicle
-    flight.tracker.process.send_signal(signal.SIGKILL)
-    flight.tracker.wait(10.0)
-    killed = time.time()
+    killed = flight.kill_tracker()
     if vehicle.kill_effect == "stops":
         # ArduCopter: GUID_TIMEOUT (3 s) zeroes the velocity target: it stops, in GUIDED
         wait_for(lambda: all(np.hypot(v[0], v[1]) < 0.3 for _, _, v in
@@ -435,6 +497,14 @@ def test_killed_tracker_stops_or_fails_safe(flight):
 
 def test_restarted_tracker_rejoins(flight):
     vehicle, ros = flight.vehicle, flight.ros
+    if flight.tracker_alive():  # alone or in another order: kill it here
+        flight.ensure_tracking()
+        killed = flight.kill_tracker()
+        if vehicle.kill_effect == "stops":
+            wait_for(lambda: time.time() > killed + 4.0, 10.0, what="GUID_TIMEOUT")
+        else:
+            wait_for(lambda: any((m >> 16) & 0xFF != 6 for m in flight.modes(killed)), 10.0,
+                     what="PX4 leaving OFFBOARD")
     restarted = time.time()
     if vehicle.rejoins_without_auto_start:
         # still GUIDED, armed, airborne: a tracker without auto_start joins from where it is
@@ -444,6 +514,7 @@ def test_restarted_tracker_rejoins(flight):
         flight.start_tracker(auto_start=True)
     tracking = ros.wait_state(lambda s: stamp(s) > restarted and s.phase_name == "tracking",
                               60.0, "tracking again after the restart")
+    flight.tracking_since = stamp(tracking)
     seen = phases(flight, since=restarted)
     assert "joining" in seen and "taking_off" not in seen[seen.index("joining"):], seen
     if vehicle.rejoins_without_auto_start:
@@ -461,10 +532,11 @@ def test_restarted_tracker_rejoins(flight):
     assert np.sqrt(np.mean(errors**2)) <= (1.0 if vehicle.rejoins_without_auto_start else 2.0)
 
 
-def test_plan_above_the_speed_limit_is_refused(flight):
+def test_plan_above_the_speed_limit_is_refused(tracking):
+    flight = tracking
     vehicle, ros = flight.vehicle, flight.ros
-    if ros.planner_has("use_vehicle_limits"):
-        ros.set_planner(use_vehicle_limits=False)
+    flight.planner_modified = True
+    ros.set_planner(use_vehicle_limits=False)
     v_max, a_max = vehicle.limits[0] + 2.0, vehicle.limits[1] + 2.0
     current = ros.trajectories[-1][1].trajectory_id
     asked = time.time()
@@ -505,21 +577,25 @@ def test_plan_above_the_speed_limit_is_refused(flight):
     assert refused.mode == vehicle.guided_mode
 
 
-def test_planner_with_vehicle_limits_plans_within_them(flight):
+def test_planner_with_vehicle_limits_plans_within_them(tracking):
+    flight = tracking
     ros, vehicle = flight.ros, flight.vehicle
-    if not ros.planner_has("use_vehicle_limits"):
-        pytest.skip("planner_node has no parameter use_vehicle_limits (it comes with the "
-                    "planner-node work on branch `node`)")
+    flight.planner_modified = True
     current = ros.trajectories[-1][1].trajectory_id
     asked = time.time()
-    ros.set_planner(use_vehicle_limits=True)
-    within = ros.trajectory_after(current, predicate=lambda m: m.v_max <= vehicle.limits[0])
+    # asked for more than the autopilot allows, over far-apart POIs: planned within its limits
+    ros.set_planner(v_max=vehicle.limits[0] + 2.0, a_max=vehicle.limits[1] + 2.0, j_max=0.0,
+                    use_vehicle_limits=True)
+    ros.publish_pois(WIDE, radius=10.0)
+    within = ros.trajectory_after(current, predicate=lambda m: m.v_max <= vehicle.limits[0] and any(
+        p.x > 80 for s in m.segments for p in s.control_points))
     assert within.v_max <= vehicle.limits[0] and within.a_max <= vehicle.limits[1] + 1e-9
     ros.wait_state(lambda s: stamp(s) > asked and s.phase_name == "tracking", 90.0,
                    "tracking the plan within the vehicle's limits")
 
 
-def test_sigterm_runs_on_exit_and_exits_zero(flight):
+def test_sigterm_runs_on_exit_and_exits_zero(tracking):
+    flight = tracking
     vehicle = flight.vehicle
     asked = time.time()
     flight.tracker.process.send_signal(signal.SIGTERM)

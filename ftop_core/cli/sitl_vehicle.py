@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
-import threading
 import time
 from typing import Any
+
+from ftop_core.stop_signals import stop_on_signals
 
 __all__ = ["register", "default_endpoints", "build_vehicle", "parse_assignments"]
 
@@ -107,14 +107,7 @@ def _cmd_sitl_vehicle(args: argparse.Namespace) -> int:
         for endpoint in endpoints:
             endpoint.close()
         raise _command_error(str(error)) from error
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        del signum, frame
-        stop.set()
-
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, request_stop)
+    stop = stop_on_signals()
     runner = VehicleRunner(vehicle, endpoints)
     print(f"ftop sitl-vehicle: {args.flavour} stand-in, system {args.system_id}, "
           f"links {', '.join(str(s) for s in specs)}", flush=True)

@@ -38,6 +38,7 @@ import dataclasses
 import json
 import math
 import multiprocessing
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -371,6 +372,7 @@ def _run(out: Path, settings: ExperimentSettings, rows: list[Row], tasks: list, 
     command = _command_line(settings)
     summary = {
         "command": command,
+        "source": source_revision(),
         "settings": {k: (list(v) if isinstance(v, tuple) else v)
                      for k, v in dataclasses.asdict(settings).items()},
         "flights": len(specs),
@@ -389,6 +391,31 @@ def _run(out: Path, settings: ExperimentSettings, rows: list[Row], tasks: list, 
         f"{total_wall:.0f} s (planning {plan_wall:.0f} s, flying {sim_wall:.0f} s); "
         f"wrote {out}/results.csv, table1.md, fig7.png, summary.json")
     return summary
+
+
+def source_revision(directory: Path | None = None) -> dict[str, Any]:
+    """The code a sweep ran: ftop's version and, in a git checkout, the commit.
+
+    ``directory``: where to ask git (default: the current directory, i.e. the checkout the
+    command was run from; the installed package itself is not a checkout). ``commit`` is None
+    outside a checkout; ``dirty`` says whether tracked files differed from the commit.
+    """
+    from .. import __version__
+
+    where = str(directory or Path.cwd())
+
+    def git(*arguments: str) -> str | None:
+        try:
+            done = subprocess.run(["git", "-C", where, *arguments], capture_output=True,
+                                  text=True, timeout=10, check=False)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {"ftop_version": __version__, "commit": commit,
+            "dirty": None if status is None else bool(status)}
 
 
 def _command_line(settings: ExperimentSettings) -> str:
@@ -495,6 +522,11 @@ def markdown_table(summary_rows: list[dict], summary: dict | None = None) -> str
     lines = []
     if summary:
         lines.append(f"Command: `{summary['command']}`  ")
+        source = summary.get("source") or {}
+        if source:
+            commit = source.get("commit") or "unknown (not run in a git checkout)"
+            lines.append(f"Code: ftop {source.get('ftop_version')}, commit {commit}"
+                         + (" with local changes" if source.get("dirty") else "") + "  ")
         lines.append(f"{summary['flights']} flights, {summary['flight_hours']:.1f} flight-hours, "
                      f"wall {summary['wall_seconds']:.0f} s")
         lines.append("")
