@@ -7,7 +7,7 @@ Prints exactly the figures the issue names, as medians over seeds:
   Problems are ``paper_scenario(N, seed, size)`` with ``size = 450 sqrt(N / 80)`` m, except
   the issue's 2000 POIs in 3000 m and 4000 POIs in 3600 m (``--size`` overrides).
 - ``--process 80 2000 4000``: the whole ``ftop plan`` process (imports included) in a child
-  process: wall time and peak RSS (``os.wait4``).
+  process: wall time and peak RSS (polled from /proc: VmHWM, and the worker tree).
 - ``--quality``: loop time and bound of seeds 0-9 at 80 POIs (``--save FILE`` writes them as
   JSON, ``--compare FILE`` prints the relative change against such a file per seed).
 - ``--monotone``: v_max 10..24 step 2 at a_max 17.3 and a_max 11.3..23.3 step 2 at v_max 16,
@@ -32,6 +32,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -87,6 +88,62 @@ def bench_sizes(counts: list[int], seeds: int, workers: int | None) -> None:
                   f"{value / per_poi[smallest]:.2f} x that at N={smallest}")
 
 
+def _status_kb(pid: int, field: str) -> int:
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+def _descendants(pid: int) -> list[int]:
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            with open(f"/proc/{parent}/task/{parent}/children", encoding="ascii") as handle:
+                children = [int(c) for c in handle.read().split()]
+        except OSError:
+            children = []
+        found.extend(children)
+        todo.extend(children)
+    return found
+
+
+class PeakMemory:
+    """Peak memory of a child process and its workers, polled from /proc every 5 ms.
+
+    Not ``wait4``'s ru_maxrss: Linux carries a process's high-water mark across fork and exec,
+    so a child of a large benchmark process would report the benchmark's own peak. VmHWM is
+    the high-water mark of the child's own (post-exec) memory; the tree's peak is the largest
+    sum of VmRSS over the child and its worker processes seen at one poll.
+    """
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.hwm_kb = 0
+        self.tree_kb = 0
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+        self._thread.start()
+
+    def _poll(self) -> None:
+        while not self._done.is_set():
+            self.hwm_kb = max(self.hwm_kb, _status_kb(self.pid, "VmHWM"))
+            tree = [self.pid, *_descendants(self.pid)]
+            self.tree_kb = max(self.tree_kb, sum(_status_kb(p, "VmRSS") for p in tree))
+            self._done.wait(0.005)
+
+    def stop(self) -> float:
+        """Stop polling; the peak in MB (the larger of VmHWM and the tree's peak)."""
+        self._done.set()
+        self._thread.join()
+        return max(self.hwm_kb, self.tree_kb) / 1024.0
+
+
 def run_process(count: int, seed: int, workdir: Path) -> tuple[float, float]:
     """(wall time s, peak RSS MB) of ``python -m ftop_core.cli plan`` on one problem."""
     problem_file = workdir / f"problem_{count}_{seed}.yaml"
@@ -97,13 +154,16 @@ def run_process(count: int, seed: int, workdir: Path) -> tuple[float, float]:
     start = time.perf_counter()
     child = subprocess.Popen(command, cwd=workdir, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, env=dict(os.environ))
-    _, status, usage = os.wait4(child.pid, 0)
+    memory = PeakMemory(child.pid)
+    # the exit status is collected only after the last poll: the pid stays the child's
+    os.waitid(os.P_PID, child.pid, os.WEXITED | os.WNOWAIT)
+    peak = memory.stop()
+    child.wait()
     wall = time.perf_counter() - start
-    child.returncode = os.waitstatus_to_exitcode(status)
     errors = child.stderr.read().decode() if child.stderr else ""
     if child.returncode != 0:
         raise SystemExit(f"ftop plan failed for N={count}: {errors}")
-    return wall, usage.ru_maxrss / 1024.0  # Linux: kilobytes
+    return wall, peak
 
 
 def bench_process(counts: list[int], seeds: int) -> None:
