@@ -51,7 +51,7 @@ test: install
 # a private network namespace with only loopback where the machine allows it
 # (tests/in_private_netns.sh; FTOP_NO_NETNS=1 turns that off).
 # tests/run_lanes.sh runs three lanes concurrently, each in its own network namespace: the
-# real-autopilot flights, the other real-time tests, and the computation at nice 19 (one lane
+# real-autopilot flights, the other real-time tests (nice 10), and the computation (nice 19) (one lane
 # where namespaces are not available, or with FTOP_TEST_LANES=1).
 pytest: install
 	@echo "== pytest"

@@ -1,13 +1,15 @@
 #!/bin/sh
 # Run the test suite in three concurrent lanes, each in its own private network namespace:
 #
-#   sitl     the real-autopilot flights (tests marked `sitl`, see conftest.py)
-#   ros      the other tests that run nodes or MAVLink peers in real time (marked `ros`)
+#   sitl     the real-autopilot flights (tests marked `sitl`, see conftest.py), nice 0
+#   ros      the other tests that run nodes or MAVLink peers in real time (marked `ros`),
+#            nice 10: the autopilot SITLs and their tracker come first (their tests judge
+#            tracking errors in real time; a loaded CPU showed in them)
 #   compute  everything else (pure computation), at the lowest CPU priority (nice 19)
 #
 # Most of the suite's wall time is real-time flying, which leaves the CPU idle; the lanes fill
-# it without taking CPU from the real-time processes (the compute lane only gets what they
-# leave). The lanes run concurrently only where every lane gets a network namespace of its own
+# it without taking CPU from the real-time processes (a lower lane only gets what the higher
+# ones leave). The lanes run concurrently only where every lane gets a network namespace of its own
 # (tests/in_private_netns.sh), so that their MAVLink ports and DDS traffic cannot meet;
 # elsewhere, or with FTOP_TEST_LANES=1, one pytest runs everything in turn.
 #
@@ -45,7 +47,7 @@ lane() {  # name, marker expression, nice level, then pytest arguments
 }
 
 started=$(date +%s)
-lane ros "ros and not sitl" 0 "$@" >"$scratch/ros.log" 2>&1 &
+lane ros "ros and not sitl" 10 "$@" >"$scratch/ros.log" 2>&1 &
 ros=$!
 lane compute "not ros and not sitl" 19 "$@" >"$scratch/compute.log" 2>&1 &
 compute=$!
