@@ -259,3 +259,22 @@ def test_a_closed_pipe_ends_quietly():
     finally:
         os.close(write_end)
     assert result.returncode == 141 and result.stderr == b""
+
+
+def test_plan_imports_nothing_it_does_not_use(tmp_path):
+    """`ftop plan` without --plot loads no plotting, MAVLink, ROS or vehicle-simulation code."""
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "8", "--seed", "1", "-o", str(problem)).returncode == 0
+    result = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "ftop_core.cli", "plan", str(problem),
+         "-o", str(tmp_path / "plan.json")], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    imported = {line.rsplit("|", 1)[-1].strip() for line in result.stderr.splitlines()
+                if line.startswith("import time:")}
+    assert "ftop_core.planning.plan" in imported  # the measurement itself works
+    unused = sorted(name for name in imported if name.split(".")[0] in (
+        "matplotlib", "pymavlink", "rclpy", "dask") or name.startswith((
+            "ftop_core.mavlink", "ftop_core.simulation.sitl_vehicle",
+            "ftop_core.simulation.quadrotor", "ftop_core.simulation.simulate",
+            "ftop_core.simulation.autopilot", "ftop_core.evaluation.experiments")))
+    assert unused == [], unused

@@ -118,7 +118,7 @@ def _cmd_sitl_vehicle(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``sitl-vehicle`` subcommand to the ftop parser."""
-    from ..simulation.sitl_vehicle import DEFAULT_HOME, FLAVOURS
+    from ..simulation.sitl_defaults import DEFAULT_HOME, FLAVOURS
 
     parser = subparsers.add_parser(
         "sitl-vehicle",

@@ -51,6 +51,7 @@ from .autopilot import (
 )
 from .parameters import PARAM_TYPE_REAL32
 from .quadrotor import PAPER_QUADROTOR, ControllerGains, QuadrotorBatch
+from .sitl_defaults import DEFAULT_HOME, FLAVOURS
 
 __all__ = [
     "DEFAULT_HOME",
@@ -61,9 +62,6 @@ __all__ = [
     "Outgoing",
 ]
 
-FLAVOURS = ("ardupilot", "px4")
-#: ArduPilot's SITL default location (CMAC, Canberra): lat, lon (deg), altitude (m AMSL).
-DEFAULT_HOME = (-35.363261, 149.165230, 584.0)
 #: Quadratic drag (1/m) that gives each SITL airframe's measured top speed at its lean limit.
 DEFAULT_DRAG = {"ardupilot": 0.05, "px4": 0.1}
 EARTH_RADIUS = 6378137.0  # m (WGS-84 equatorial; flat-earth offsets around home)
