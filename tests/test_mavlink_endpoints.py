@@ -30,7 +30,7 @@ def heartbeat_bytes() -> bytes:
 
 
 def pump(endpoint, seconds: float = 0.5) -> list:
-    """Messages the endpoint decodes within ``seconds``."""
+    """The messages the endpoint decodes, as soon as any arrive (empty after ``seconds``)."""
     out = []
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:

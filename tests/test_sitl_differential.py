@@ -44,6 +44,12 @@ def _ned(peer: MavlinkPeer) -> np.ndarray:
     return np.array([m.x, m.y, m.z])
 
 
+def _speed(peer: MavlinkPeer, three_d: bool = False) -> float:
+    """Horizontal (with ``three_d``: 3-D) speed of the last LOCAL_POSITION_NED, m/s."""
+    m = peer.last("LOCAL_POSITION_NED")
+    return float(np.linalg.norm([m.vx, m.vy, m.vz] if three_d else [m.vx, m.vy]))
+
+
 def _stream(peer: MavlinkPeer, seconds: float, setpoint, rate: float = 10.0) -> None:
     """Call ``setpoint(t)`` (t from 0) at ``rate`` Hz for ``seconds`` while pumping the link."""
     start = time.monotonic()
@@ -69,7 +75,8 @@ def session(peer: MavlinkPeer, record: dict[str, Any]) -> None:
     # -- start-up: a mode set during boot is reverted
     peer.pump(0.3)
     record["boot_guided_ack"] = peer.set_mode(GUIDED)
-    peer.pump(3.0)
+    # until the start-up reverts the mode (each check waits for the next HEARTBEAT)
+    peer.wait(lambda: peer.mode() == STABILIZE, 10.0, what="")
     record["mode_after_boot"] = peer.mode()
     for message_id, rate in ((32, 10), (85, 10), (30, 10)):
         peer.set_interval(message_id, rate)
@@ -119,7 +126,7 @@ def session(peer: MavlinkPeer, record: dict[str, Any]) -> None:
     peer.wait(lambda: _ned(peer)[2] < -4.8, 30.0, what="takeoff to 5 m")
     record["takeoff_time"] = time.monotonic() - start
     record["takeoff_again_ack"] = peer.takeoff(8.0)
-    peer.pump(1.5)
+    peer.wait(lambda: _speed(peer, three_d=True) < 0.3, 10.0, what="")  # holding at 5 m
     # -- PVA hold: echo 3072
     here = _ned(peer)
     since = time.monotonic()
@@ -149,7 +156,16 @@ def session(peer: MavlinkPeer, record: dict[str, Any]) -> None:
     _stream(peer, 3.0, lambda t: peer.setpoint(PVA, (here[0] + 3 * t, here[1], here[2]),
                                                (3.0, 0.0, 0.0)))
     last_sent = time.monotonic()
-    peer.pump(9.0)
+
+    def stopped() -> bool:  # at the zeroed target, still (tighter than the test's check)
+        echoes = peer.timed("POSITION_TARGET_LOCAL_NED", last_sent)
+        if not any(r.message.vx == 0.0 for r in echoes):
+            return False
+        final = echoes[-1].message
+        return (float(np.linalg.norm(_ned(peer) - [final.x, final.y, final.z])) < 0.5
+                and _speed(peer) < 0.2)
+
+    peer.wait(stopped, 15.0, what="")
     echoes = peer.timed("POSITION_TARGET_LOCAL_NED", last_sent)
     zeroed = [r.time - last_sent for r in echoes if r.message.vx == 0.0]
     final = echoes[-1].message

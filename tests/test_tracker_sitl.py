@@ -507,8 +507,9 @@ def test_restarted_tracker_rejoins(flight):
     if flight.tracker_alive():  # alone or in another order: kill it here
         flight.ensure_tracking()
         killed = flight.kill_tracker()
-        if vehicle.kill_effect == "stops":
-            wait_for(lambda: time.time() > killed + 4.0, 10.0, what="GUID_TIMEOUT")
+        if vehicle.kill_effect == "stops":  # GUID_TIMEOUT (3 s): the vehicle stops
+            wait_for(lambda: time.time() > killed + 3.0 and flight.speed() < 0.3, 20.0,
+                     what="the vehicle stopped after GUID_TIMEOUT")
         else:
             wait_for(lambda: any((m >> 16) & 0xFF != 6 for m in flight.modes(killed)), 10.0,
                      what="PX4 leaving OFFBOARD")
