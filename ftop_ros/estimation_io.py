@@ -19,8 +19,6 @@ from ftop_msgs.msg import PoiArray, PoiEstimate, PoiEstimateArray, PoiMeasuremen
 from ftop_msgs.msg import Trajectory as TrajectoryMsg
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -35,6 +33,7 @@ from ftop_core.planning.problem import Problem, ProblemError, Vehicle, load_prob
 from ftop_core.planning.trajectory import TrajectoryFormatError
 from ftop_core.stop_signals import stop_on_signals
 from ftop_ros.conversions import ns_to_time, problem_from_poi_array, time_to_ns, trajectory_from_msg
+from ftop_ros.node_parameters import declare_parameters, float_range, integer_range
 from ftop_ros.parameter_sources import (
     SOURCE_FILE,
     SOURCE_PARAMETER,
@@ -233,42 +232,6 @@ def status(level: bytes, name: str, message: str, hardware_id: str,
 # ------------------------------------------------------------------------------- node support
 
 
-def float_range(low: float, high: float) -> list[FloatingPointRange]:
-    """A parameter descriptor's floating-point range [low, high]."""
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-
-
-def integer_range(low: int, high: int) -> list[IntegerRange]:
-    """A parameter descriptor's integer range [low, high]."""
-    return [IntegerRange(from_value=low, to_value=high, step=1)]
-
-
-def declare_parameters(node: Node, parameters: Mapping[str, tuple[Any, str, Any, bool]]
-                       ) -> dict[str, str]:
-    """Declare ``name -> (default, description, range, read_only)`` parameters.
-
-    A bad override (wrong type, out of range) falls back to the default; ``{name: reason}`` of
-    each is returned so that the node reports them (and does not count them as set).
-    """
-    errors: dict[str, str] = {}
-    for name, (default, description, value_range, read_only) in parameters.items():
-        descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only)
-        if isinstance(default, bool):
-            descriptor.type = ParameterType.PARAMETER_BOOL
-        elif isinstance(default, float):
-            descriptor.type = ParameterType.PARAMETER_DOUBLE
-            descriptor.floating_point_range = value_range or []
-        elif isinstance(default, int):
-            descriptor.type = ParameterType.PARAMETER_INTEGER
-            descriptor.integer_range = value_range or []
-        else:
-            descriptor.type = ParameterType.PARAMETER_STRING
-        try:
-            node.declare_parameter(name, default, descriptor)
-        except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-            errors[name] = str(error)
-            node.declare_parameter(name, default, descriptor, ignore_override=True)
-    return errors
 
 
 T = TypeVar("T")

@@ -36,6 +36,7 @@ import numpy as np
 import rclpy
 
 from ftop_core.stop_signals import stop_on_signals
+from ftop_ros.node_parameters import float_range, integer_range, parameter_descriptor
 
 try:
     from ftop_msgs.msg import TrackerState, TrackingError, VehicleLimits
@@ -48,10 +49,6 @@ except ModuleNotFoundError as missing:  # pragma: no cover - a half-built colcon
 from geometry_msgs.msg import PoseStamped, Vector3
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
     SetParametersResult,
 )
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -101,14 +98,6 @@ STREAM_QOS = QoSProfile(
 _PHASE_NUMBER = {name: number for number, name in enumerate(PHASES)}
 
 
-def _floats(low: float, high: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-
-
-def _integers(low: int, high: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=low, to_value=high, step=1)]
-
-
 # name -> (default, description, range or None, read_only)
 PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "mavlink_url": ("udpin:127.0.0.1:14550", "pymavlink connection string of the vehicle: "
@@ -117,20 +106,20 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                     "/dev/DEVICE[,BAUD].", None, True),
     "autopilot": ("auto", "auto (from HEARTBEAT.autopilot), ardupilot or px4.", None, True),
     "setpoint_rate_hz": (20.0, "SET_POSITION_TARGET_LOCAL_NED rate, Hz (PX4 needs >= 2).",
-                         _floats(2.0, 100.0), True),
-    "system_id": (1, "Our MAVLink system id (a companion computer's).", _integers(1, 255),
+                         float_range(2.0, 100.0), True),
+    "system_id": (1, "Our MAVLink system id (a companion computer's).", integer_range(1, 255),
                   True),
     "component_id": (191, "Our MAVLink component id (191: MAV_COMP_ID_ONBOARD_COMPUTER).",
-                     _integers(1, 255), True),
+                     integer_range(1, 255), True),
     "yaw_mode": ("velocity", "velocity (nose along the horizontal velocity), fixed (the heading "
                  "when tracking began) or ignore (the autopilot chooses).", None, True),
     "auto_start": (False, "Set the mode, arm and take off by ourselves; false: wait until "
                    "someone else put the vehicle in GUIDED/OFFBOARD, armed and airborne.",
                    None, True),
     "takeoff_altitude": (10.0, "auto_start: climb this far above the point of arming, m.",
-                         _floats(1.0, 500.0), True),
+                         float_range(1.0, 500.0), True),
     "stale_timeout_s": (2.0, "Hold when no node has published on `trajectory` (or the node "
-                        "clock has not advanced) for this long, s.", _floats(0.1, 3600.0),
+                        "clock has not advanced) for this long, s.", float_range(0.1, 3600.0),
                         False),
     "limits_check": ("refuse", "refuse (a trajectory beyond the autopilot's limits is not "
                      "flown) or warn (flown, with a warning on `state`).", None, False),
@@ -139,7 +128,7 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "frame_id": ("map", "ENU frame of trajectories, pose, setpoint (LOCAL_NED origin).", None,
                  True),
     "setpoint_lead_s": (0.0, "Send the trajectory's state this far ahead, s, to make up for "
-                        "the autopilot's response delay (0: none).", _floats(0.0, 2.0), False),
+                        "the autopilot's response delay (0: none).", float_range(0.0, 2.0), False),
 }
 
 
@@ -247,18 +236,8 @@ class TrackerNode(Node):
     def declare_and_validate(self) -> TrackerSettings:
         """Declare every parameter; ValueError (why) on an invalid start-up value."""
         for name, (default, description, value_range, read_only) in PARAMETERS.items():
-            descriptor = ParameterDescriptor(name=name, description=description,
-                                             read_only=read_only)
-            if isinstance(default, bool):
-                descriptor.type = ParameterType.PARAMETER_BOOL
-            elif isinstance(default, float):
-                descriptor.type = ParameterType.PARAMETER_DOUBLE
-                descriptor.floating_point_range = value_range or []
-            elif isinstance(default, int):
-                descriptor.type = ParameterType.PARAMETER_INTEGER
-                descriptor.integer_range = value_range or []
-            else:
-                descriptor.type = ParameterType.PARAMETER_STRING
+            descriptor = parameter_descriptor(name, default, description, value_range,
+                                              read_only)
             try:
                 self.declare_parameter(name, default, descriptor)
             except (InvalidParameterTypeException, InvalidParameterValueException) as error:
