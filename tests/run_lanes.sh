@@ -23,17 +23,12 @@ here=$(cd "$(dirname "$0")" && pwd)
 python=$1
 shift
 
-isolated() {
-    [ "${FTOP_NO_NETNS:-0}" != 1 ] && command -v unshare >/dev/null && command -v ip >/dev/null \
-        || return 1
-    if [ "$(id -u)" = 0 ]; then flags=-n; else flags=-rn; fi
-    unshare $flags true 2>/dev/null
-}
-
-if [ "${FTOP_TEST_LANES:-3}" = 1 ] || ! isolated; then
+if [ "${FTOP_TEST_LANES:-3}" = 1 ] || ! "$here/in_private_netns.sh" --available; then
     exec "$here/in_private_netns.sh" "$python" -m pytest "$@"
 fi
 
+# every lane isolates itself, even when this script already runs in a namespace of its own
+unset FTOP_IN_NETNS
 scratch=$(mktemp -d "${TMPDIR:-/tmp}/ftop-lanes.XXXXXX")
 trap 'rm -rf "$scratch"' EXIT
 lane() {  # name, marker expression, nice level, then pytest arguments

@@ -347,10 +347,6 @@ def flight(request, tmp_path_factory, module_context):
             print(f"\n{request.param} metrics: {session.metrics}")
 
 
-def vehicle_is_ardupilot(flight) -> bool:
-    return flight.vehicle.autopilot == "ardupilot"
-
-
 @pytest.fixture
 def tracking(flight):
     """The session with the vehicle tracking the latest trajectory (see Flight.ensure_tracking)."""
@@ -475,7 +471,7 @@ def test_replan_is_flown_without_a_jump(tracking):
     # ArduPilot and sitl_vehicle stay within the loop's 1 m through the switch and the
     # transition; PX4 SIH, whose ~0.45 s lag the constant setpoint lead only partly makes up
     # in the transition's turns, measured 0.73-1.13 m there (its loop: 0.72-0.93 m)
-    assert rms <= (1.0 if vehicle_is_ardupilot(flight) else 1.5), rms
+    assert rms <= (1.0 if flight.vehicle.autopilot == "ardupilot" else 1.5), rms
 
 
 def test_killed_tracker_stops_or_fails_safe(tracking):
