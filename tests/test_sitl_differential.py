@@ -157,15 +157,18 @@ def session(peer: MavlinkPeer, record: dict[str, Any]) -> None:
                                                (3.0, 0.0, 0.0)))
     last_sent = time.monotonic()
 
-    def stopped() -> bool:  # at the zeroed target, still (tighter than the test's check)
+    def at_rest() -> bool:
+        """Zeroed, at that target, still and level: what the lean test below starts from."""
         echoes = peer.timed("POSITION_TARGET_LOCAL_NED", last_sent)
         if not any(r.message.vx == 0.0 for r in echoes):
             return False
         final = echoes[-1].message
+        attitude = peer.last("ATTITUDE")
         return (float(np.linalg.norm(_ned(peer) - [final.x, final.y, final.z])) < 0.5
-                and _speed(peer) < 0.2)
+                and _speed(peer) < 0.2 and attitude is not None
+                and max(abs(attitude.roll), abs(attitude.pitch)) < math.radians(1.0))
 
-    peer.wait(stopped, 15.0, what="")
+    peer.wait(at_rest, 15.0, what="")
     echoes = peer.timed("POSITION_TARGET_LOCAL_NED", last_sent)
     zeroed = [r.time - last_sent for r in echoes if r.message.vx == 0.0]
     final = echoes[-1].message
