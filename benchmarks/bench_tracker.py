@@ -3,8 +3,12 @@
 The tracker (ftop_core.mavlink.tracker.Tracker, no ROS) flies a 5-POI plan against a MAVLink
 peer in another process that claims to be a PX4 vehicle in OFFBOARD, armed and airborne
 (HEARTBEAT, LOCAL_POSITION_NED at 25 Hz) and timestamps every SET_POSITION_TARGET_LOCAL_NED it
-receives (CLOCK_MONOTONIC, shared by both processes). For each setpoint rate, with and without
-load (busy processes, one per core by default), it prints:
+receives: the kernel's receive timestamp of the datagram (SO_TIMESTAMPNS, as CLOCK_MONOTONIC,
+shared by both processes), so the peer's own late wake-ups under load do not count. For each
+setpoint rate it runs without load, with load (busy processes, one per core by default) and with
+load and the I/O thread at SCHED_FIFO ``--priority`` (tracker_node's
+``setpoint_thread_priority``; needs CAP_SYS_NICE, else the row says it ran normally), and
+prints:
 
 - interval p50 / p99 / max between consecutive setpoints as the peer received them (goal: p99
   within 2 ms of the period);
@@ -15,7 +19,7 @@ load (busy processes, one per core by default), it prints:
   the socket, p50 / p99, and to their arrival at the peer, p50 / p99.
 
 Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 20] [--rates 20,50]
-[--load 2]`` (inside ``tests/in_private_netns.sh`` to keep the UDP port private).
+[--load 2] [--priority 50]`` (inside ``tests/in_private_netns.sh`` to keep the UDP port private).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import argparse
 import multiprocessing
 import os
 import socket
+import struct
 import sys
 import time
 
@@ -31,36 +36,69 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
+# Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS); Python's socket module does not name it
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+
+
+def kernel_arrival(ancillary) -> float:
+    """CLOCK_MONOTONIC seconds of a datagram's kernel receive timestamp (SCM_TIMESTAMPNS)."""
+    for level, kind, payload in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+            seconds, nanoseconds = struct.unpack("qq", payload[:16])
+            # realtime -> monotonic with the offset read now (both clocks tick alike)
+            return seconds + nanoseconds * 1e-9 - (time.time() - time.monotonic())
+    return time.monotonic()  # no timestamp: the time it was read
+
 
 def peer(port: int, seconds: float, queue) -> None:
-    """The vehicle: PX4 OFFBOARD, armed, in the air; records setpoint arrival times."""
-    from pymavlink import mavutil
+    """The vehicle: PX4 OFFBOARD, armed, in the air; records setpoint arrival times.
 
-    connection = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
-                                            source_component=1, dialect="ardupilotmega")
+    Arrival times are the kernel's receive timestamps (SO_TIMESTAMPNS, taken when the datagram
+    reaches the socket), converted to CLOCK_MONOTONIC: when this process itself wakes up late on a
+    loaded machine, that is not counted against the tracker.
+    """
+    import select
+
+    from pymavlink.dialects.v20 import ardupilotmega
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+
+    class Wire:
+        def write(self, data: bytes) -> None:
+            sock.sendto(data, ("127.0.0.1", port))
+
+    mav = ardupilotmega.MAVLink(Wire(), srcSystem=1, srcComponent=1)
+    mav.robust_parsing = True
     offboard = 6 << 16
     arrivals = []
     end = time.monotonic() + seconds
     heartbeat = position = 0.0
+    values = {"MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR_MAX": 5.0, "MPC_TILTMAX_AIR": 45.0,
+              "MPC_JERK_MAX": 8.0}
     while time.monotonic() < end:
         now = time.monotonic()
         if now - heartbeat >= 1.0:
             heartbeat = now
-            connection.mav.heartbeat_send(2, 12, 1 | 128, offboard, 4)
-            connection.mav.extended_sys_state_send(0, 2)
+            mav.heartbeat_send(2, 12, 1 | 128, offboard, 4)
+            mav.extended_sys_state_send(0, 2)
         if now - position >= 0.04:
             position = now
-            connection.mav.local_position_ned_send(int(now * 1000) & 0xFFFFFFFF, 14.0, 2.0,
-                                                   -10.0, 0.0, 0.0, 0.0)
-        message = connection.recv_match(blocking=True, timeout=0.002)
-        if message is not None and message.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-            arrivals.append(time.monotonic())
-        elif message is not None and message.get_type() == "PARAM_REQUEST_READ":
-            name = message.param_id
-            values = {"MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR_MAX": 5.0, "MPC_TILTMAX_AIR": 45.0,
-                      "MPC_JERK_MAX": 8.0}
-            if name in values:
-                connection.mav.param_value_send(name.encode(), values[name], 9, 4, 0)
+            mav.local_position_ned_send(int(now * 1000) & 0xFFFFFFFF, 14.0, 2.0, -10.0, 0.0,
+                                        0.0, 0.0)
+        if not select.select([sock], [], [], 0.01)[0]:
+            continue
+        data, ancillary, _, _ = sock.recvmsg(4096, socket.CMSG_SPACE(16))
+        stamp = kernel_arrival(ancillary)
+        for message in mav.parse_buffer(data) or []:
+            kind = message.get_type()
+            if kind == "SET_POSITION_TARGET_LOCAL_NED":
+                arrivals.append(stamp)
+            elif kind == "PARAM_REQUEST_READ" and message.param_id in values:
+                name = message.param_id
+                mav.param_value_send(name.encode(), values[name], 9, 4, 0)
+    sock.close()
     queue.put(arrivals)
 
 
@@ -90,6 +128,7 @@ def baseline(rate: float, seconds: float, load: int) -> dict[str, float]:
         process.start()
     receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     receiver.bind(("127.0.0.1", 0))
+    receiver.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     receiver.settimeout(1.0)
     sender = context.Process(target=bare_sender,
                              args=(receiver.getsockname()[1], rate, seconds))
@@ -97,8 +136,8 @@ def baseline(rate: float, seconds: float, load: int) -> dict[str, float]:
     arrivals = []
     try:
         while True:
-            receiver.recv(100)
-            arrivals.append(time.monotonic())
+            _, ancillary, _, _ = receiver.recvmsg(100, socket.CMSG_SPACE(16))
+            arrivals.append(kernel_arrival(ancillary))
     except TimeoutError:
         pass
     sender.join(timeout=5)
@@ -110,6 +149,11 @@ def baseline(rate: float, seconds: float, load: int) -> dict[str, float]:
     return {"p50": float(np.percentile(intervals, 50)),
             "p99": float(np.percentile(intervals, 99)), "max": float(intervals.max()),
             "count": len(arrivals)}
+
+
+def label(scheduling: str) -> str:
+    """Short column label of MavlinkLink.scheduling: normal or fifoN."""
+    return "fifo" + scheduling.split()[1] if scheduling.startswith("SCHED_FIFO") else "normal"
 
 
 def burn(stop) -> None:
@@ -132,7 +176,8 @@ def scenario():
     return PrefixedTrajectory(loop=plan(problem, PlanOptions()).trajectory)
 
 
-def measure(rate: float, seconds: float, load: int, trajectory) -> dict[str, float]:
+def measure(rate: float, seconds: float, load: int, trajectory, priority: int = 0
+            ) -> dict[str, float]:
     from ftop_core.mavlink.flight import FlightConfig
     from ftop_core.mavlink.schedule import ScheduledTrajectory
     from ftop_core.mavlink.tracker import Tracker
@@ -150,7 +195,8 @@ def measure(rate: float, seconds: float, load: int, trajectory) -> dict[str, flo
     warmup = 12.0  # link up, parameters, join
     vehicle = context.Process(target=peer, args=(port, seconds + warmup + 2.0, queue))
     tracker = Tracker(f"udpin:127.0.0.1:{port}", system_id=1, component_id=191,
-                      config=FlightConfig(setpoint_period=1.0 / rate), clock=time.time)
+                      config=FlightConfig(setpoint_period=1.0 / rate), clock=time.time,
+                      thread_priority=priority)
     vehicle.start()
     tracker.start()
     tracker.submit_trajectory(ScheduledTrajectory.create(
@@ -183,6 +229,7 @@ def measure(rate: float, seconds: float, load: int, trajectory) -> dict[str, flo
     wire = (inside - before) * 1000.0
     return {
         "phase": phase,
+        "scheduling": tracker.link.scheduling,
         "count": int(arrivals.size),
         "p50": float(np.percentile(intervals, 50)),
         "p99": float(np.percentile(intervals, 99)),
@@ -201,22 +248,32 @@ def main() -> int:
     parser.add_argument("--rates", default="20,50")
     parser.add_argument("--load", type=int, default=os.cpu_count() or 2,
                         help="busy processes for the loaded runs (default: one per core)")
+    parser.add_argument("--priority", type=int, default=50,
+                        help="SCHED_FIFO priority of the I/O thread for a third, loaded run "
+                             "(tracker_node's setpoint_thread_priority; 0: no such run)")
     args = parser.parse_args()
     trajectory = scenario()
-    print(f"{'rate':>5} {'load':>4} {'phase':>9} {'n':>5} {'p50 ms':>7} {'p99 ms':>7} "
+    print(f"{'rate':>5} {'load':>4} {'sched':>6} {'phase':>9} {'n':>5} {'p50 ms':>7} {'p99 ms':>7} "
           f"{'max ms':>7} {'cpu %':>6} {'eval->write p50/p99 ms':>23} "
           f"{'eval->arrival p50/p99 ms':>25}")
     for rate in (float(r) for r in args.rates.split(",")):
-        for load in (0, args.load):
-            r = measure(rate, args.seconds, load, trajectory)
-            b = baseline(rate, args.seconds, load)
-            print(f"{rate:5.0f} {load:4d} {'baseline':>9} {b['count']:5d} {b['p50']:7.2f} "
-                  f"{b['p99']:7.2f} {b['max']:7.2f}   (a bare sender on the same deadlines)")
-            print(f"{rate:5.0f} {load:4d} {r['phase']:>9} {r['count']:5d} {r['p50']:7.2f} "
+        for load, priority in ((0, 0), (args.load, 0), (args.load, args.priority)):
+            if load == args.load and priority and not args.priority:
+                continue
+            if priority == 0:
+                b = baseline(rate, args.seconds, load)
+                print(f"{rate:5.0f} {load:4d} {'normal':>6} {'baseline':>9} {b['count']:5d} "
+                      f"{b['p50']:7.2f} {b['p99']:7.2f} {b['max']:7.2f}   (a bare sender on "
+                      "the same deadlines)")
+            r = measure(rate, args.seconds, load, trajectory, priority)
+            print(f"{rate:5.0f} {load:4d} {label(r['scheduling']):>6} {r['phase']:>9} "
+                  f"{r['count']:5d} {r['p50']:7.2f} "
                   f"{r['p99']:7.2f} {r['max']:7.2f} {r['cpu']:6.1f} "
                   f"{r['eval_to_write_p50']:11.3f} / {r['eval_to_write_p99']:.3f} "
                   f"{r['eval_to_arrival_p50']:13.3f} / {r['eval_to_arrival_p99']:.3f}",
                   flush=True)
+            if r["scheduling"].startswith("normal ("):
+                print(f"      I/O thread: {r['scheduling']}")
     periods = ", ".join(f"{1000 / float(r):g}" for r in args.rates.split(","))
     print(f"goal: p99 within 2 ms of the period ({periods} ms); {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f} at the end")

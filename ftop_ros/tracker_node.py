@@ -129,6 +129,11 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                  True),
     "setpoint_lead_s": (0.0, "Send the trajectory's state this far ahead, s, to make up for "
                         "the autopilot's response delay (0: none).", float_range(0.0, 2.0), False),
+    "setpoint_thread_priority": (0, "SCHED_FIFO priority of the MAVLink I/O thread that sends "
+                                 "the setpoints, 1..99, so they leave on time when other "
+                                 "processes saturate the CPU (needs CAP_SYS_NICE or an rtprio "
+                                 "limit; if refused, a warning and normal scheduling); 0: "
+                                 "normal scheduling.", integer_range(0, 99), True),
 }
 
 
@@ -143,6 +148,7 @@ class TrackerSettings:
     stale_timeout: float
     on_exit: str
     flight: FlightConfig
+    thread_priority: int = 0
 
 
 def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
@@ -182,6 +188,7 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         stale_timeout=float(values["stale_timeout_s"]),
         on_exit=values["on_exit"],
         flight=flight,
+        thread_priority=int(values["setpoint_thread_priority"]),
     )
 
 
@@ -223,13 +230,19 @@ class TrackerNode(Node):
             config=settings.flight,
             clock=self._now,
             on_tick=self._on_tick,
+            thread_priority=settings.thread_priority,
         )
         self.tracker.start()
+        scheduling = self.tracker.link.scheduling
         self.get_logger().info(
             f"MAVLink {settings.mavlink_url} as {settings.system_id}/{settings.component_id}, "
             f"autopilot {settings.flight.autopilot}, {1.0 / settings.flight.setpoint_period:g} "
-            f"Hz, auto_start {settings.flight.auto_start}"
+            f"Hz, auto_start {settings.flight.auto_start}, I/O thread {scheduling}"
         )
+        if scheduling.startswith("normal ("):
+            self.get_logger().warning(
+                f"setpoint_thread_priority {settings.thread_priority}: the MAVLink I/O thread "
+                f"runs with {scheduling}; setpoints may leave late on a saturated CPU")
 
     # ------------------------------------------------------------------------ parameters
 

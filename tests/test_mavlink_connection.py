@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import ctypes
+import os
+import resource
 import socket
+import subprocess
+import sys
+import textwrap
+import threading
 import time
 
 import numpy as np
@@ -193,3 +200,55 @@ def test_valid_urls(url):
 def test_invalid_urls(url, reason):
     with pytest.raises(ValueError, match=reason):
         validate_url(url)
+
+
+def _policy(thread_id: int) -> tuple[int, int]:
+    return os.sched_getscheduler(thread_id), os.sched_getparam(thread_id).sched_priority
+
+
+def test_thread_priority_runs_only_the_io_thread_at_sched_fifo(udp):
+    ours, _ = udp
+    with link(ours, thread_priority=20) as mavlink:
+        io_thread = mavlink._thread.native_id
+        if mavlink.scheduling.startswith("normal ("):  # no CAP_SYS_NICE / rtprio limit here
+            assert "SCHED_FIFO 20 refused" in mavlink.scheduling
+            assert _policy(io_thread)[0] == os.SCHED_OTHER
+            return
+        assert mavlink.scheduling == "SCHED_FIFO 20"
+        assert _policy(io_thread) == (os.SCHED_FIFO, 20)
+        assert _policy(threading.get_native_id())[0] == os.SCHED_OTHER  # the caller unchanged
+    with link(ours) as mavlink:
+        assert mavlink.scheduling == "normal"
+        assert _policy(mavlink._thread.native_id)[0] == os.SCHED_OTHER
+
+
+def _without_realtime_rights() -> None:
+    """In the child before exec: no CAP_SYS_NICE after exec (bounding set) and rtprio 0."""
+    resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(24, 23, 0, 0, 0)  # PR_CAPBSET_DROP, CAP_SYS_NICE (fails harmlessly unprivileged)
+
+
+def test_a_refused_thread_priority_says_why_and_runs_normally(udp):
+    ours, _ = udp
+    script = textwrap.dedent(f"""
+        import os
+        from ftop_core.mavlink.connection import MavlinkLink
+        link = MavlinkLink({ours!r}, system_id=7, component_id=191, thread_priority=20).start()
+        print(link.scheduling)
+        print(os.sched_getscheduler(link._thread.native_id) == os.SCHED_OTHER)
+        link.stop()
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=30, preexec_fn=_without_realtime_rights)
+    assert done.returncode == 0, done.stderr
+    scheduling, normal = done.stdout.splitlines()
+    assert scheduling.startswith("normal (SCHED_FIFO 20 refused: ")
+    assert "not permitted" in scheduling.lower()
+    assert normal == "True"
+
+
+def test_thread_priority_out_of_range_is_refused():
+    for bad in (-1, 100, True):
+        with pytest.raises(ValueError, match="thread_priority"):
+            link("udpin:127.0.0.1:14550", thread_priority=bad)

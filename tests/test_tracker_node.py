@@ -7,6 +7,7 @@ the real autopilots are in test_tracker_sitl.py.
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import socket
@@ -41,6 +42,7 @@ def start(*parameters: str) -> PythonChild:
     ("limits_check:=maybe", "limits_check"),
     ("on_exit:=rtl", "on_exit"),
     ("autopilot:=inav", "autopilot"),
+    ("setpoint_thread_priority:=100", "setpoint_thread_priority"),
 ])
 def test_invalid_start_up_parameters_exit_2_with_the_reason(parameter, message):
     child = start(parameter)
@@ -113,3 +115,33 @@ def test_state_limits_bad_trajectory_and_clean_exit(client):
         finally:
             tracker.stop()
 
+
+
+def _realtime_threads(pid: int) -> dict[int, tuple[int, int]]:
+    threads = {}
+    for task in os.listdir(f"/proc/{pid}/task"):
+        policy = os.sched_getscheduler(int(task))
+        if policy != os.SCHED_OTHER:
+            threads[int(task)] = (policy, os.sched_getparam(int(task)).sched_priority)
+    return threads
+
+
+def test_setpoint_thread_priority_puts_only_the_mavlink_thread_at_sched_fifo():
+    port = free_udp_port()
+    tracker = start(f"mavlink_url:=udpin:127.0.0.1:{port}", "setpoint_thread_priority:=30")
+    try:
+        line = tracker.wait_for_line(lambda text: "I/O thread" in text, 30.0)
+        if "refused" in line:  # no CAP_SYS_NICE / rtprio limit on this machine
+            tracker.wait_for_line(lambda text: "setpoints may leave late" in text, 10.0)
+            assert _realtime_threads(tracker.process.pid) == {}
+            return
+        assert "I/O thread SCHED_FIFO 30" in line
+        assert list(_realtime_threads(tracker.process.pid).values()) == [(os.SCHED_FIFO, 30)]
+    finally:
+        tracker.stop()
+    default = start(f"mavlink_url:=udpin:127.0.0.1:{port}")
+    try:
+        assert "I/O thread normal" in default.wait_for_line(lambda t: "I/O thread" in t, 30.0)
+        assert _realtime_threads(default.process.pid) == {}
+    finally:
+        default.stop()

@@ -237,6 +237,11 @@ class MavlinkLink:
         command_timeout, command_attempts: ACK wait per attempt (s) and attempts per command.
         parameter_timeout, parameter_attempts: the same for PARAM_REQUEST_READ.
         clock: the time source (monotonic seconds).
+        thread_priority: 0 (default): the I/O thread is scheduled like any other thread;
+            1..99: it asks for SCHED_FIFO at this priority (Linux; needs CAP_SYS_NICE or an
+            ``rtprio`` limit), so that setpoints leave on time when other processes saturate
+            the cores. If that is refused the thread runs normally and :attr:`scheduling` says
+            why (never silently).
     """
 
     def __init__(
@@ -257,8 +262,15 @@ class MavlinkLink:
         parameter_timeout: float = 1.0,
         parameter_attempts: int = 3,
         clock: Callable[[], float] = time.monotonic,
+        thread_priority: int = 0,
     ) -> None:
         self.url = validate_url(url)
+        if isinstance(thread_priority, bool) or not 0 <= int(thread_priority) <= 99:
+            raise ValueError(f"thread_priority must be 0..99, got {thread_priority!r}")
+        self._thread_priority = int(thread_priority)
+        #: How the I/O thread is scheduled, once it runs: "normal", "SCHED_FIFO N", or
+        #: "normal (SCHED_FIFO N refused: why)".
+        self.scheduling = "normal"
         if not 1 <= int(system_id) <= 255 or not 0 <= int(component_id) <= 255:
             raise ValueError(f"system_id 1..255 and component_id 0..255, got "
                              f"{system_id}, {component_id}")
@@ -281,6 +293,7 @@ class MavlinkLink:
 
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._scheduled = threading.Event()
         self._wake_read, self._wake_write = os.pipe()
         os.set_blocking(self._wake_read, False)
         os.set_blocking(self._wake_write, False)
@@ -314,10 +327,11 @@ class MavlinkLink:
     # ------------------------------------------------------------------ thread-safe interface
 
     def start(self) -> MavlinkLink:
-        """Start the I/O thread (it opens the connection)."""
+        """Start the I/O thread (it opens the connection); :attr:`scheduling` is set on return."""
         if self._thread is None:
             self._thread = threading.Thread(target=self._run, name="ftop-mavlink", daemon=True)
             self._thread.start()
+            self._scheduled.wait(5.0)
         return self
 
     def stop(self, timeout: float = 3.0) -> None:
@@ -403,7 +417,24 @@ class MavlinkLink:
         except (OSError, ValueError):
             pass
 
+    def _set_scheduling(self) -> None:
+        """SCHED_FIFO for this (the I/O) thread when asked for; :attr:`scheduling` says."""
+        priority = self._thread_priority
+        if priority == 0:
+            self._scheduled.set()
+            return
+        try:
+            # pid 0 is the calling thread on Linux (sched_setscheduler acts per thread)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (AttributeError, OSError) as error:
+            reason = getattr(error, "strerror", None) or str(error)
+            self.scheduling = f"normal (SCHED_FIFO {priority} refused: {reason})"
+        else:
+            self.scheduling = f"SCHED_FIFO {priority}"
+        self._scheduled.set()
+
     def _run(self) -> None:
+        self._set_scheduling()
         now = self._clock()
         next_tick = now
         next_heartbeat = now

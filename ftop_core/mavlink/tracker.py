@@ -136,7 +136,9 @@ class Tracker:
         config: the state machine's settings (its ``setpoint_period`` sets the tick rate).
         clock: the tracker's clock, s (the ROS node clock in tracker_node).
         on_tick: called in the I/O thread with every :class:`TickRecord`.
-        message_rates, link_timeout: passed to :class:`.connection.MavlinkLink`.
+        message_rates, link_timeout, thread_priority: passed to
+            :class:`.connection.MavlinkLink` (``thread_priority``: SCHED_FIFO priority of the
+            I/O thread, 0 for normal scheduling).
     """
 
     def __init__(
@@ -150,6 +152,7 @@ class Tracker:
         on_tick: Callable[[TickRecord], None] | None = None,
         message_rates: Mapping[int, float] = DEFAULT_MESSAGE_RATES,
         link_timeout: float = 3.0,
+        thread_priority: int = 0,
     ) -> None:
         self.config = config
         self._clock = clock
@@ -179,6 +182,7 @@ class Tracker:
             on_setpoint_sent=self._sent,
             message_rates=message_rates,
             link_timeout=link_timeout,
+            thread_priority=thread_priority,
         )
 
     def start(self) -> Tracker:
