@@ -262,7 +262,8 @@ def test_a_closed_pipe_ends_quietly():
 
 
 def test_plan_imports_nothing_it_does_not_use(tmp_path):
-    """`ftop plan` without --plot loads no plotting, MAVLink, ROS or vehicle-simulation code."""
+    """`ftop plan` without --plot loads no plotting, MAVLink, ROS or vehicle-simulation code,
+    and for a problem of a few hundred POIs not scipy.spatial (0.2 s of imports)."""
     problem = tmp_path / "problem.yaml"
     assert ftop("scenario", "--pois", "8", "--seed", "1", "-o", str(problem)).returncode == 0
     result = subprocess.run(
@@ -276,5 +277,6 @@ def test_plan_imports_nothing_it_does_not_use(tmp_path):
         "matplotlib", "pymavlink", "rclpy", "dask") or name.startswith((
             "ftop_core.mavlink", "ftop_core.simulation.sitl_vehicle",
             "ftop_core.simulation.quadrotor", "ftop_core.simulation.simulate",
-            "ftop_core.simulation.autopilot", "ftop_core.evaluation.experiments")))
+            "ftop_core.simulation.autopilot", "ftop_core.evaluation.experiments",
+            "scipy.spatial")))
     assert unused == [], unused

@@ -207,6 +207,28 @@ def test_search_result_is_minimal_to_tolerance():
     assert not solve_region(region, limits, max(infeasible_below)).feasible
 
 
+@pytest.mark.parametrize("turn", [20.0, 75.0, 130.0])
+@pytest.mark.parametrize("error", [-0.03, -0.004, 0.0, 0.004, 0.03])
+@pytest.mark.parametrize("exponent", [1.0, 20.0, 150.0])
+def test_a_guided_search_finds_the_unguided_answer_from_any_nearby_guess(turn, error,
+                                                                          exponent):
+    # the guess of a neighbour (its answer off by `error`, any local exponent): the same
+    # shortest dwell to the tolerance, a trajectory within every limit (dense sampling), and
+    # an infeasible duration within the tolerance below it (minimal, as unguided)
+    limits = Limits(16.0, A_MAX, 400.0)
+    region = turn_region(turn, 16.0)
+    rel_tol = 0.005
+    plain = shortest_feasible_dwell(region, limits, rel_tol=rel_tol).solution.duration
+    guided = shortest_feasible_dwell(region, limits, rel_tol=rel_tol,
+                                     guess=(plain * (1.0 + error), exponent))
+    found = guided.solution.duration
+    assert abs(found - plain) <= rel_tol * max(found, plain) * 1.02
+    assert_trajectory_ok(region, limits, guided.solution)
+    below = [t for t, status in guided.trace if status != "solved" and t < found]
+    assert below and max(below) >= found * (1.0 - rel_tol * 1.02)
+    assert not solve_region(region, limits, max(below)).feasible
+
+
 def test_t_min_is_respected():
     limits = Limits(16.0, A_MAX)
     res = shortest_feasible_dwell(turn_region(0.0, 16.0), limits, t_min=3.0)

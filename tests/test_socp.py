@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from ftop_core.planning.socp import SocpSolver, SocpStatus, cone_violation, solve_socp
+from ftop_core.planning.socp import (
+    SocpSolver,
+    SocpStatus,
+    cone_violation,
+    default_settings,
+    solve_socp,
+)
 
 
 def test_lp_with_known_solution():
@@ -117,3 +123,40 @@ def test_cone_violation():
     assert cone_violation(np.array([0.0, 1.0, 5.0, 3.0, 4.0]), cones, ones) == 0.0
     assert cone_violation(np.array([0.0, -0.5, 5.0, 3.0, 4.0]), cones, ones) == pytest.approx(0.5)
     assert cone_violation(np.array([0.0, 0.0, 4.0, 3.0, 4.0]), cones, ones) == pytest.approx(1.0)
+
+
+def test_objective_of_a_dense_p_matches_the_full_quadratic_form():
+    # a coupled (non-diagonal) P given in full and as its upper triangle, with box constraints
+    rng = np.random.default_rng(3)
+    root = rng.normal(size=(4, 4))
+    P = root @ root.T + np.eye(4)
+    q = rng.normal(size=4)
+    A = np.vstack([np.eye(4), -np.eye(4)])
+    b = np.full(8, 0.3)
+    for given in (P, np.triu(P)):
+        res = solve_socp(given, q, A, b, [("nonneg", 8)])
+        assert res.status is SocpStatus.SOLVED
+        x = res.x
+        assert res.objective == pytest.approx(0.5 * x @ P @ x + q @ x, rel=1e-12, abs=1e-12)
+        assert np.max(np.abs(x)) <= 0.3 + 1e-7
+
+
+def test_an_answer_in_doubt_is_solved_again_with_the_retry_settings():
+    # the projection problem above, first with one interior-point iteration allowed (no answer)
+    p = np.array([3.0, 4.0])
+    P = sp.diags([1.0, 1.0], format="csc")
+    A = sp.csc_matrix(np.array([[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0]]))
+    b = np.array([1.0, 0.0, 0.0])
+    cones = [("soc", 3)]
+    hurried = default_settings(max_iter=1)
+    alone = SocpSolver(P, -p, A, b, cones, settings=hurried)
+    assert alone.solve().status is SocpStatus.NUMERICAL_FAILURE and alone.retries == 0
+    solver = SocpSolver(P, -p, A, b, cones, settings=hurried, retry_settings=default_settings())
+    res = solver.solve()
+    assert solver.retries == 1
+    assert res.status is SocpStatus.SOLVED and res.raw_status == "Solved"
+    np.testing.assert_allclose(res.x, [0.6, 0.8], atol=1e-7)
+    assert res.iterations > 1  # both attempts counted
+    # a clean answer is not repeated
+    clean = SocpSolver(P, -p, A, b, cones, retry_settings=default_settings())
+    assert clean.solve().status is SocpStatus.SOLVED and clean.retries == 0

@@ -20,7 +20,6 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 __all__ = [
     "BASIS_MATRIX",
@@ -151,8 +150,8 @@ def bezier_points(c: np.ndarray) -> np.ndarray:
     They do not depend on ``dt``.
     """
     pts, was_1d = _as_points(c)
-    windows = sliding_window_view(pts, 4, axis=0)  # (n-3, dim, 4)
-    out = np.einsum("bw,sdw->sbd", BEZIER_MATRIX, windows)
+    windows = pts[np.arange(pts.shape[0] - 3)[:, None] + np.arange(4)]  # (n-3, 4, dim)
+    out = BEZIER_MATRIX @ windows  # (n-3, 4, dim): one 4x4 product per segment
     return out[..., 0] if was_1d else out
 
 

@@ -34,6 +34,7 @@ import yaml
 
 from ..fileio import write_text_atomic
 from ..yamlio import YamlLimits, read_yaml_file, reads_back_as_string, short_repr
+from .spatial import ball_pairs
 
 __all__ = [
     "ProblemError",
@@ -333,25 +334,23 @@ def _check_overlaps(pois: Sequence[Poi]) -> None:
 
     Every overlapping pair is found from its larger disc: a disc of radius r_j overlaps one of
     radius r_i <= r_j only if their centres are closer than 2 r_j, so one k-d tree query of
-    radius 2 r_j per centre finds all candidates. That is O(N log N) time and O(N) memory for
-    discs that do not overlap (an N x N distance matrix would need gigabytes for a large file).
-    The first overlapping pair in file order is reported.
+    radius 2 r_j per centre finds all candidates (:func:`.spatial.ball_pairs`: dense in blocks
+    for a few hundred discs, which spares importing scipy.spatial, a k-d tree above). That is
+    O(N log N) time and O(N) memory for discs that do not overlap (an N x N distance matrix
+    would need gigabytes for a large file). The first overlapping pair in file order is
+    reported.
     """
     if len(pois) < 2:
         return
-    from scipy.spatial import cKDTree
 
     xy = np.array([p.position[:2] for p in pois], dtype=float)
     radii = np.array([p.radius for p in pois], dtype=float)
     # work in units of the largest coordinate or radius: squared distances cannot overflow
     scale = max(float(np.max(np.abs(xy))), float(np.max(radii)), 1e-300)
     xy_s, radii_s = xy / scale, radii / scale
-    neighbours = cKDTree(xy_s).query_ball_point(xy_s, 2.0 * radii_s, return_sorted=False)
-    counts = np.fromiter((len(n) for n in neighbours), dtype=np.int64, count=len(pois))
-    if counts.sum() == len(pois):  # every disc found only itself
+    j, i = ball_pairs(xy_s, xy_s, 2.0 * radii_s)  # (probe j, centre i within 2 r_j)
+    if j.size == len(pois):  # every disc found only itself
         return
-    j = np.repeat(np.arange(len(pois)), counts)
-    i = np.concatenate([np.asarray(n, dtype=np.int64) for n in neighbours])
     keep = (i != j) & (radii_s[i] <= radii_s[j])
     i, j = i[keep], j[keep]
     distance = np.hypot(xy_s[i, 0] - xy_s[j, 0], xy_s[i, 1] - xy_s[j, 1])

@@ -84,8 +84,8 @@ __all__ = [
 _BOUNDARY_TOL = 1e-9  # relative tolerance on quantities fixed by the boundary conditions
 
 
-def _region_settings() -> object:
-    """Solver settings of the region SOCPs.
+def _region_settings(refine: bool = False) -> object:
+    """Solver settings of the region SOCPs (``refine``: those of a retry).
 
     Feasibility about as tight as the project's default (every answer is verified anyway),
     the duality gap looser (1e-6): the search decides feasibility and needs no optimum to
@@ -93,10 +93,15 @@ def _region_settings() -> object:
     the problem is scaled by construction (every cone reads ``|y| <= 1``), and Clarabel keeps
     the first problem's equilibration through data updates, so with it a solution would
     depend on what the cached solver solved before (plans would differ in the last digits
-    between processes and runs).
+    between processes and runs). No iterative refinement of the KKT solves at first: it took
+    about half of the solve time, and on the paper scenario every answer without it was the
+    same (same plans, same SOCP counts); an answer in doubt (not Solved or PrimalInfeasible,
+    or one that fails verification) is solved again with it (``refine``).
     """
     return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-9,
-                            tol_infeas_abs=1e-7, tol_infeas_rel=1e-7, equilibrate_enable=False)
+                            tol_infeas_abs=1e-7, tol_infeas_rel=1e-7, equilibrate_enable=False,
+                            iterative_refinement_enable=refine)
+_STEEPEST = 200.0  # cap on a guided search's exponent (s ~ T^-p)
 MAX_INTERVALS = 2000  # knot intervals allowed when the geometry needs more than knot_count
 
 
@@ -546,7 +551,7 @@ def _build_template(m: int, has_jerk: bool, margin: bool = False) -> _Template:
         p_diag[jerk_cols] = 1.0
     solver = SocpSolver(
         sp.diags(p_diag, format="csc"), q, a_pattern, np.asarray(bld.b_head), cones,
-        settings=_region_settings(),
+        settings=_region_settings(), retry_settings=_region_settings(refine=True),
     )
     return _Template(
         m=m,
@@ -981,6 +986,8 @@ def shortest_feasible_dwell(
         if (lo is not None and hi is not None and math.isfinite(lo[1]) and hi[1] > 0.0
                 and lo[1] > hi[1]):
             exponent = math.log(lo[1] / hi[1]) / math.log(hi[0] / lo[0])
+        if not math.isfinite(exponent) and guess is not None:
+            exponent = guess[1]  # no bracket of two margins: the neighbour's exponent
         return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace), exponent)
 
     lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
@@ -1011,12 +1018,21 @@ def shortest_feasible_dwell(
     blind = 2.0 * rel_tol  # step where no margin guides it; doubles while none does
     duration = t_lb
     prior = 1.0  # s ~ T^-p; p = 1 overshoots a time-scaled path's p = 2
+    steepest = 2.0  # largest exponent a step trusts
     guided = False
     if guess is not None and guess[0] > t_lb * (1.0 + rel_tol) and t_min < physical:
         duration = min(guess[0] * (1.0 + 0.4 * rel_tol), t_max)
         if math.isfinite(guess[1]):
-            prior = min(max(guess[1], 0.3), 2.0)
+            # a neighbour's local exponent near its root, also a steep one (a nearly straight
+            # pass: s falls by orders of magnitude within a per cent of T)
+            steepest = max(steepest, min(guess[1], _STEEPEST))
+            prior = min(max(guess[1], 0.3), steepest)
         guided = True
+    feasible_before: tuple[float, float] | None = None  # guided: the feasible trial before hi
+    # A guided search's first trial (just above a good guess, feasible most of the time) is
+    # the minimum-jerk SOCP itself: when the next trial, just below, is infeasible, that is
+    # the answer, two SOCPs in all. Its margin s stays unknown (nan in hi).
+    first_guided = guided
     # bracket phase (regula falsi on log s against log T, Illinois-weighted, safeguarded)
     weights = [1.0, 1.0]  # Illinois factors of log s at the low and high end
     last_side = 0
@@ -1026,16 +1042,43 @@ def shortest_feasible_dwell(
             hovered = hovering(t_lb)
             if hovered is not None and (hi is None or hovered.solution.duration <= hi[0]):
                 return hovered
+        if (lo is not None and hi is not None and duration - lo[0] <= rel_tol * duration
+                and hi[0] - duration <= rel_tol * hi[0]):
+            # this trial closes the bracket either way: try the final (minimum-jerk) SOCP
+            # itself, feasible exactly where the margin SOCP's s <= 1; if it is, that is the
+            # answer, one SOCP fewer (a numerical failure closes from below, as in margin)
+            final = exact(duration)
+            if final.feasible:
+                return done(final)
+            break
+        if first_guided:
+            first_guided = False
+            final = exact(duration)
+            if final.feasible:
+                hi = (duration, math.nan, final)
+                duration = max(t_lb, duration * (1.0 - 0.95 * rel_tol))
+            else:  # below the root (or a numerical failure): step up just far enough to close
+                lo = (duration, math.inf)
+                duration = min(duration * (1.0 + 0.9 * rel_tol), t_max)
+            continue
         result = margin(duration)
         if result.scale <= 1.0 and result.solution is not None:
+            if hi is not None:
+                feasible_before = (hi[0], hi[1])
             hi = (duration, result.scale, result.solution)
             side = 1
         else:
             previous, lo = lo, (duration, result.scale)
             side = -1
         if guided and hi is not None and lo is None and hi[0] > t_lb * (1.0 + rel_tol):
-            # feasible at the guess: step down to just below the root s = 1
-            root = hi[0] * hi[1] ** (1.0 / prior) if hi[1] > 0.0 else t_lb
+            # feasible at the guess: step down to just below the root s = 1, with the secant
+            # exponent of the last two feasible trials once there are two
+            exponent = prior
+            if feasible_before is not None and 0.0 < feasible_before[1] < hi[1]:
+                exponent = math.log(hi[1] / feasible_before[1]) / math.log(
+                    feasible_before[0] / hi[0])
+                exponent = min(max(exponent, 0.1), steepest)
+            root = hi[0] * hi[1] ** (1.0 / exponent) if hi[1] > 0.0 else t_lb
             duration = max(t_lb, min(root * (1.0 - 0.45 * rel_tol),
                                      hi[0] * (1.0 - 0.95 * rel_tol)))
             continue
@@ -1052,7 +1095,7 @@ def shortest_feasible_dwell(
                 exponent = prior
                 if previous is not None and math.isfinite(previous[1]) and previous[1] > lo[1]:
                     exponent = math.log(previous[1] / lo[1]) / math.log(lo[0] / previous[0])
-                    exponent = min(max(exponent, 0.1), 2.0)
+                    exponent = min(max(exponent, 0.1), steepest)
                 aim = 0.45 if guided else 2.0  # a guided search aims just above the root
                 step = max(lo[1] ** (1.0 / exponent) * (1.0 + aim * rel_tol), 1.0 + 0.5 * rel_tol)
                 step = min(step, growth)
@@ -1081,7 +1124,7 @@ def shortest_feasible_dwell(
         else:
             duration = estimate
         duration = min(max(duration, low + 0.02 * (high - low)), high - 0.02 * (high - low))
-    if hi[1] >= 0.95:
+    if math.isnan(hi[1]) or hi[1] >= 0.95:  # nan: hi is the minimum-jerk SOCP's already
         return done(hi[2])
     solution = exact(hi[0])
     return done(solution if solution.feasible else hi[2])

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 import clarabel
@@ -139,6 +139,7 @@ class SocpSolver:
         *,
         feas_tol: float = 1e-7,
         settings: clarabel.DefaultSettings | None = None,
+        retry_settings: clarabel.DefaultSettings | None = None,
     ) -> None:
         # private copies: update() writes into their data arrays
         self._P = sp.triu(sp.csc_matrix(P, dtype=float, copy=True), format="csc")
@@ -165,9 +166,12 @@ class SocpSolver:
             for dim in np.unique(dims[self._kinds == kind]):
                 first = self._starts[(self._kinds == kind) & (dims == dim)]
                 self._groups.append((int(kind), first[:, None] + np.arange(dim)[None, :]))
-        self._p_full: sp.csc_matrix | None = None  # P + P^T - diag(P), for the objective
+        self._p_diag: np.ndarray | None = None  # diagonal of P, for the objective
         self.feas_tol = float(feas_tol)
         self._settings = settings if settings is not None else default_settings()
+        self._retry_settings = retry_settings
+        #: Solves that were repeated with ``retry_settings`` (the first answer was in doubt).
+        self.retries = 0
         self._solver: clarabel.DefaultSolver | None = None
         self._dirty: dict[str, np.ndarray] = {}
 
@@ -195,7 +199,7 @@ class SocpSolver:
                 raise ValueError("P_data does not match the sparsity pattern")
             self._P.data[:] = P_data
             self._dirty["P"] = self._P.data
-            self._p_full = None
+            self._p_diag = None
         if A_data is not None:
             A_data = np.asarray(A_data, dtype=float)
             if A_data.shape != self._A.data.shape:
@@ -223,10 +227,25 @@ class SocpSolver:
         return self._solver
 
     def solve(self) -> SocpResult:
-        """Solve the current problem and map the outcome to a :class:`SocpResult`."""
+        """Solve the current problem and map the outcome to a :class:`SocpResult`.
+
+        With ``retry_settings`` (e.g. fast settings first, iterative refinement on retry), an
+        answer in doubt (a numerical failure, an unverified solution or "almost infeasible")
+        is solved again from scratch with them, and that answer is returned.
+        """
         t0 = time.perf_counter()
-        solver = self._ensure_solver()
-        sol = solver.solve()
+        result = self._result(self._ensure_solver().solve(), t0)
+        if self._retry_settings is not None and (
+                result.status is SocpStatus.NUMERICAL_FAILURE
+                or result.raw_status not in ("Solved", "PrimalInfeasible")):
+            self.retries += 1
+            again = clarabel.DefaultSolver(self._P, self._q, self._A, self._b, self._cone_objs,
+                                           self._retry_settings)
+            retried = self._result(again.solve(), t0)
+            result = replace(retried, iterations=retried.iterations + result.iterations)
+        return result
+
+    def _result(self, sol: object, t0: float) -> SocpResult:
         elapsed = time.perf_counter() - t0
         raw = str(sol.status).split(".")[-1]
         iters = int(sol.iterations)
@@ -253,9 +272,11 @@ class SocpSolver:
             return SocpResult(
                 SocpStatus.NUMERICAL_FAILURE, None, float("nan"), elapsed, iters, raw, viol
             )
-        if self._p_full is None:
-            self._p_full = (self._P + self._P.T - sp.diags(self._P.diagonal())).tocsc()
-        obj = float(0.5 * x @ (self._p_full @ x) + self._q @ x)
+        if self._p_diag is None:
+            self._p_diag = self._P.diagonal()
+        # x'Px from the upper triangle U (diagonal d): x'(U + U' - diag d)x = 2 x'Ux - d.x^2
+        quadratic = 2.0 * float(x @ (self._P @ x)) - float(self._p_diag @ (x * x))
+        obj = 0.5 * quadratic + float(self._q @ x)
         return SocpResult(SocpStatus.SOLVED, x, obj, elapsed, iters, raw, viol)
 
 
