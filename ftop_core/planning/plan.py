@@ -38,6 +38,8 @@ The loop starts (t = 0) at the entry point of the first region of the visit orde
 
 from __future__ import annotations
 
+import collections
+import itertools
 import math
 import multiprocessing
 import multiprocessing.pool
@@ -217,19 +219,33 @@ def _search_all(tasks: list[_Task]) -> list[tuple[DwellResult | None, Infeasible
     return [_search(task) for task in tasks]
 
 
-def _polled(results: multiprocessing.pool.IMapIterator, tick: Callable[[], None],
-            every: float = 0.2) -> Iterator:
-    """The results of a pool's imap, calling ``tick`` every ``every`` s while waiting.
+def _windowed(pool: multiprocessing.pool.Pool, function: Callable, jobs: list,
+              window: int, tick: Callable[[], None], every: float = 0.2) -> Iterator:
+    """``function(job)`` of every job, in order, from ``pool``.
 
-    So a progress callback can cancel while the workers search.
+    ``tick`` is called every ``every`` s while waiting (so a progress callback can cancel
+    while the workers search). At most ``window`` jobs are handed to the pool at a time.
+    ``Pool.imap`` hands every job to the pool's task thread at once, which writes them into
+    the workers' pipe; when the results are abandoned (a cancel, a candidate given up) that
+    thread can be left blocked on a full pipe, and ``Pool.terminate()`` then waits for it
+    forever (seen once: a plan that never returned, its workers exited). With a window
+    nothing is left waiting to be written.
     """
-    while True:
-        try:
-            yield results.next(timeout=every)
-        except multiprocessing.TimeoutError:
-            tick()
-        except StopIteration:
-            return
+    pending: collections.deque = collections.deque()
+    queue = iter(jobs)
+    for job in itertools.islice(queue, max(1, window)):
+        pending.append(pool.apply_async(function, (job,)))
+    while pending:
+        while True:
+            try:
+                result = pending[0].get(timeout=every)
+                break
+            except multiprocessing.TimeoutError:
+                tick()
+        pending.popleft()
+        for job in itertools.islice(queue, 1):
+            pending.append(pool.apply_async(function, (job,)))
+        yield result
 
 
 def _worker_count(requested: int | None, tasks: int) -> int:
@@ -265,9 +281,17 @@ class _Pool:
             self.size = workers
         return self.pool
 
-    def close(self) -> None:
+    def close(self, finished: bool = False) -> None:
+        """Stop the workers.
+
+        When the plan ``finished``, they finish what they hold and exit (no signals); else
+        (a cancel, an error) they are terminated at once.
+        """
         if self.pool is not None:
-            self.pool.terminate()  # also on cancel: nothing more is wanted from the workers
+            if finished:
+                self.pool.close()
+            else:
+                self.pool.terminate()  # nothing more is wanted from the workers
             self.pool.join()
             self.pool = None
 
@@ -411,8 +435,8 @@ class _RegionSolver:
                 if pool is not None:
                     chunk = max(1, min(8, len(batch) // (8 * self.pool.size)))
                     chunks = [tasks[i:i + chunk] for i in range(0, len(tasks), chunk)]
-                    outcomes = (outcome for part in _polled(pool.imap(_search_all, chunks), tick)
-                                for outcome in part)
+                    parts = _windowed(pool, _search_all, chunks, 3 * self.pool.size, tick)
+                    outcomes = (outcome for part in parts for outcome in part)
                 else:  # in this process: the search itself reports after every SOCP
                     outcomes = (_search(t, tick) for t in tasks)
                 for k, outcome in zip(batch, outcomes, strict=True):
@@ -837,6 +861,7 @@ def plan(
     failure: InfeasibleRegion | None = None
     tried: list[dict] = []
     pool = _Pool(options.workers)
+    finished = False
     try:
         for label, speeds, chosen in _candidates(geometry, problem, options):
             give_up = math.inf
@@ -860,8 +885,9 @@ def plan(
                           "slowed_links": candidate.stats["slowed_links"]})
             if best is None or candidate.max_variance < best.max_variance:
                 best = candidate
+        finished = True
     finally:
-        pool.close()
+        pool.close(finished)
     if best is None:
         assert failure is not None
         raise failure
