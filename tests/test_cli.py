@@ -262,8 +262,10 @@ def test_a_closed_pipe_ends_quietly():
 
 
 def test_plan_imports_nothing_it_does_not_use(tmp_path):
-    """`ftop plan` without --plot loads no plotting, MAVLink, ROS or vehicle-simulation code,
-    and for a problem of a few hundred POIs not scipy.spatial (0.2 s of imports)."""
+    """`ftop plan` without --plot loads no plotting, MAVLink, ROS or vehicle-simulation code.
+
+    Nor, for a problem of a few hundred POIs, scipy.spatial (0.2 s of imports).
+    """
     problem = tmp_path / "problem.yaml"
     assert ftop("scenario", "--pois", "8", "--seed", "1", "-o", str(problem)).returncode == 0
     result = subprocess.run(
