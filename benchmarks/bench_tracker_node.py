@@ -99,13 +99,14 @@ def measure(node, result, rate: float, seconds: float, load: int, priority: int)
                                             trajectory_id=1, start_ns=now, stamp_ns=now))
         wait_for(lambda: any(s.phase_name == "tracking" for s in states), warmup, step=spin,
                  what="tracker_node tracking")
-        scheduling = next((line for line in child.output if "I/O thread" in line), "")
+        scheduling = child.poll_line(lambda line: "I/O thread" in line) or ""
+        seen = len(states)
         cpu0, wall0 = cpu_seconds(child.process.pid), time.monotonic()
         end = wall0 + seconds
         while time.monotonic() < end:
             spin()
         cpu, wall = cpu_seconds(child.process.pid) - cpu0, time.monotonic() - wall0
-        left = [s.message for s in states[-50:] if s.phase_name != "tracking"]
+        left = [s.message for s in states[seen:] if s.phase_name != "tracking"]
         arrivals = np.array(queue.get(timeout=seconds + warmup + 30.0))
     finally:
         child.stop()
