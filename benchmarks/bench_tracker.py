@@ -156,15 +156,32 @@ def label(scheduling: str) -> str:
     return "fifo" + scheduling.split()[1] if scheduling.startswith("SCHED_FIFO") else "normal"
 
 
+def free_udp_port() -> int:
+    """A UDP port on loopback that is free now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def start_load(load: int):  # noqa: ANN201 (multiprocessing types)
+    """``load`` busy processes (spawned) and the event that stops them."""
+    context = multiprocessing.get_context("spawn")
+    stop = context.Event()
+    burners = [context.Process(target=burn, args=(stop,), daemon=True) for _ in range(load)]
+    for process in burners:
+        process.start()
+    return stop, burners
+
+
 def burn(stop) -> None:
     while not stop.is_set():
         sum(i * i for i in range(10000))
 
 
-def scenario():
+def mission():
+    """The plan flown: 5 POIs inside PX4's default limits (v_max 5 m/s, a_max 2 m/s^2)."""
     from ftop_core.planning.plan import PlanOptions, plan
     from ftop_core.planning.problem import problem_from_dict
-    from ftop_core.planning.transition import PrefixedTrajectory
 
     points = [(2, 14, 0.5), (16, 16, 0.3), (22, 2, 0.8), (10, -9, 0.4), (-6, 0, 0.6)]
     problem = problem_from_dict({
@@ -173,7 +190,13 @@ def scenario():
         "pois": [{"id": f"p{i}", "position": [x, y, 10.0], "radius": 4.0, "process_noise": w,
                   "measurement_noise": 40.0} for i, (x, y, w) in enumerate(points)],
     })
-    return PrefixedTrajectory(loop=plan(problem, PlanOptions()).trajectory)
+    return plan(problem, PlanOptions())
+
+
+def scenario():
+    from ftop_core.planning.transition import PrefixedTrajectory
+
+    return PrefixedTrajectory(loop=mission().trajectory)
 
 
 def measure(rate: float, seconds: float, load: int, trajectory, priority: int = 0
@@ -183,14 +206,9 @@ def measure(rate: float, seconds: float, load: int, trajectory, priority: int = 
     from ftop_core.mavlink.tracker import Tracker
     from ftop_core.planning.region import Limits
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_udp_port()
     context = multiprocessing.get_context("spawn")
-    stop = context.Event()
-    burners = [context.Process(target=burn, args=(stop,), daemon=True) for _ in range(load)]
-    for process in burners:
-        process.start()
+    stop, burners = start_load(load)
     queue = context.Queue()
     warmup = 12.0  # link up, parameters, join
     vehicle = context.Process(target=peer, args=(port, seconds + warmup + 2.0, queue))
@@ -242,8 +260,9 @@ def measure(rate: float, seconds: float, load: int, trajectory, priority: int = 
     }
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def stream_arguments(description: str) -> argparse.ArgumentParser:
+    """The options of both setpoint-stream benchmarks."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--rates", default="20,50")
     parser.add_argument("--load", type=int, default=os.cpu_count() or 2,
@@ -251,7 +270,11 @@ def main() -> int:
     parser.add_argument("--priority", type=int, default=50,
                         help="SCHED_FIFO priority of the I/O thread for a third, loaded run "
                              "(tracker_node's setpoint_thread_priority; 0: no such run)")
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> int:
+    args = stream_arguments(__doc__.splitlines()[0]).parse_args()
     trajectory = scenario()
     print(f"{'rate':>5} {'load':>4} {'sched':>6} {'phase':>9} {'n':>5} {'p50 ms':>7} {'p99 ms':>7} "
           f"{'max ms':>7} {'cpu %':>6} {'eval->write p50/p99 ms':>23} "

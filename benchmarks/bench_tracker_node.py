@@ -14,11 +14,9 @@ Run: ``tests/in_private_netns.sh .venv/bin/python benchmarks/bench_tracker_node.
 
 from __future__ import annotations
 
-import argparse
 import multiprocessing
 import os
 import shutil
-import socket
 import sys
 import time
 from pathlib import Path
@@ -28,7 +26,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from bench_estimator import cpu_seconds  # noqa: E402
-from bench_tracker import burn, peer  # noqa: E402
+from bench_tracker import (  # noqa: E402
+    free_udp_port,
+    mission,
+    peer,
+    start_load,
+    stream_arguments,
+)
 from ros_helpers import (  # noqa: E402
     PythonChild,
     child_env,
@@ -36,21 +40,6 @@ from ros_helpers import (  # noqa: E402
     isolate_ros_environment,
     wait_for,
 )
-
-
-def mission():
-    """A 5-POI plan inside PX4's default limits (as bench_tracker's)."""
-    from ftop_core.planning.plan import PlanOptions, plan
-    from ftop_core.planning.problem import problem_from_dict
-
-    points = [(2, 14, 0.5), (16, 16, 0.3), (22, 2, 0.8), (10, -9, 0.4), (-6, 0, 0.6)]
-    problem = problem_from_dict({
-        "sampling": {"rate_hz": 1.0},
-        "vehicle": {"v_max": 5.0, "a_max": 2.0, "j_max": 5.0, "altitude": 10.0},
-        "pois": [{"id": f"p{i}", "position": [x, y, 10.0], "radius": 4.0, "process_noise": w,
-                  "measurement_noise": 40.0} for i, (x, y, w) in enumerate(points)],
-    })
-    return plan(problem, PlanOptions())
 
 
 def measure(node, result, rate: float, seconds: float, load: int, priority: int) -> dict:
@@ -62,14 +51,9 @@ def measure(node, result, rate: float, seconds: float, load: int, priority: int)
     from ftop_core.planning.transition import PrefixedTrajectory
     from ftop_ros.conversions import trajectory_to_msg
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_udp_port()
     context = multiprocessing.get_context("spawn")
-    stop = context.Event()
-    burners = [context.Process(target=burn, args=(stop,), daemon=True) for _ in range(load)]
-    for process in burners:
-        process.start()
+    stop, burners = start_load(load)
     queue = context.Queue()
     warmup = 20.0
     vehicle = context.Process(target=peer, args=(port, seconds + warmup + 5.0, queue))
@@ -126,14 +110,7 @@ def measure(node, result, rate: float, seconds: float, load: int, priority: int)
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--rates", default="20,50")
-    parser.add_argument("--load", type=int, default=os.cpu_count() or 2,
-                        help="busy processes for the loaded runs (default: one per core)")
-    parser.add_argument("--priority", type=int, default=50,
-                        help="setpoint_thread_priority of a third, loaded run (0: none)")
-    args = parser.parse_args()
+    args = stream_arguments(__doc__.splitlines()[0]).parse_args()
     isolate_ros_environment()
     ensure_ament_prefix_path()
     import rclpy
