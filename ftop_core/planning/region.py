@@ -95,8 +95,9 @@ def _region_settings(refine: bool = False) -> object:
     depend on what the cached solver solved before (plans would differ in the last digits
     between processes and runs). No iterative refinement of the KKT solves at first: it took
     about half of the solve time, and on the paper scenario every answer without it was the
-    same (same plans, same SOCP counts); an answer in doubt (not Solved or PrimalInfeasible,
-    or one that fails verification) is solved again with it (``refine``).
+    same (same plans, same SOCP counts, also on odd problems: v_max 8-24, a_max 3-17.3, f_s
+    0.5-4 Hz, 30-200 POIs); a numerical failure (no answer, or one that fails verification)
+    is solved again with it (``refine``).
     """
     return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-9,
                             tol_infeas_abs=1e-7, tol_infeas_rel=1e-7, equilibrate_enable=False,

@@ -170,7 +170,7 @@ class SocpSolver:
         self.feas_tol = float(feas_tol)
         self._settings = settings if settings is not None else default_settings()
         self._retry_settings = retry_settings
-        #: Solves that were repeated with ``retry_settings`` (the first answer was in doubt).
+        #: Solves that were repeated with ``retry_settings`` (the first was a numerical failure).
         self.retries = 0
         self._solver: clarabel.DefaultSolver | None = None
         self._dirty: dict[str, np.ndarray] = {}
@@ -229,15 +229,14 @@ class SocpSolver:
     def solve(self) -> SocpResult:
         """Solve the current problem and map the outcome to a :class:`SocpResult`.
 
-        With ``retry_settings`` (e.g. fast settings first, iterative refinement on retry), an
-        answer in doubt (a numerical failure, an unverified solution or "almost infeasible")
-        is solved again from scratch with them, and that answer is returned.
+        With ``retry_settings`` (e.g. fast settings first, iterative refinement on retry), a
+        numerical failure (no answer within the iterations, a numerical error, or a solution
+        that fails the verification) is solved again from scratch with them, and that answer
+        is returned. "Almost" statuses are taken as they are (AlmostSolved only if verified).
         """
         t0 = time.perf_counter()
         result = self._result(self._ensure_solver().solve(), t0)
-        if self._retry_settings is not None and (
-                result.status is SocpStatus.NUMERICAL_FAILURE
-                or result.raw_status not in ("Solved", "PrimalInfeasible")):
+        if self._retry_settings is not None and result.status is SocpStatus.NUMERICAL_FAILURE:
             self.retries += 1
             again = clarabel.DefaultSolver(self._P, self._q, self._A, self._b, self._cone_objs,
                                            self._retry_settings)
