@@ -143,10 +143,20 @@ class World:
         return [(array.header, status) for array in self.diagnostics[since:]
                 for status in array.status if status.name.startswith(f"/{node_name}:")]
 
-    def handshake(self, *node_names: str, subscribers: int = 1) -> None:
-        """Discovery, then /clock = T0 until every node has published diagnostics at T0."""
+    def handshake(self, *node_names: str, subscribers: int = 1,
+                  measurements_between_nodes: bool = False) -> None:
+        """Discovery, then /clock = T0 until every node has published diagnostics at T0.
+
+        ``measurements_between_nodes``: also until the graph shows a node's `measurements`
+        publisher and subscription besides this test's own (the field's first measurement is
+        VOLATILE: published before the two nodes discovered each other it is lost).
+        """
         self.wait(lambda: self.pose_pub.get_subscription_count() >= subscribers,
                   "the nodes' pose subscriptions", DISCOVERY_TIMEOUT)
+        if measurements_between_nodes:
+            self.wait(lambda: self.node.count_publishers("measurements") >= 2
+                      and self.node.count_subscribers("measurements") >= 2,
+                      "the nodes' measurements publisher and subscription", DISCOVERY_TIMEOUT)
         self.wait(lambda: self.clock_pub.get_subscription_count() >= len(node_names),
                   "the nodes' /clock subscriptions", DISCOVERY_TIMEOUT)
         # a node publishes diagnostics at T0 once (its sim-time timer fires at the first /clock)
@@ -410,7 +420,8 @@ def test_flying_the_plan_with_the_synthetic_field_consistent_and_at_the_bound(wo
     field = start_node("synthetic_field", *common, "seed:=7")
     estimator = start_node("estimator_node", *common, f"measurement_wait_s:={wait / S}")
     try:
-        world.handshake("estimator_node", "synthetic_field", subscribers=2)
+        world.handshake("estimator_node", "synthetic_field", subscribers=2,
+                        measurements_between_nodes=True)
         start_ns = T0 + 370_000_000  # the loop starts 0.37 s after the first instant
         world.trajectory_pub.publish(trajectory_to_msg(
             PrefixedTrajectory(loop=loop), result, trajectory_id=1, start_ns=start_ns,
