@@ -102,6 +102,8 @@ def _region_settings(refine: bool = False) -> object:
     return default_settings(tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-9,
                             tol_infeas_abs=1e-7, tol_infeas_rel=1e-7, equilibrate_enable=False,
                             iterative_refinement_enable=refine)
+
+
 _STEEPEST = 200.0  # cap on a guided search's exponent (s ~ T^-p)
 MAX_INTERVALS = 2000  # knot intervals allowed when the geometry needs more than knot_count
 
@@ -937,6 +939,8 @@ def shortest_feasible_dwell(
        than ``rel_tol`` of its upper end; then one minimum-jerk solve at the upper end (the
        margin SOCP's own trajectory if that fails; that trajectory itself when its margin is
        within 5 % of the limits, where the feasible set is small and both nearly coincide).
+       A trial that closes the bracket whatever its outcome is that minimum-jerk SOCP itself
+       (feasible exactly where the margin SOCP's ``s <= 1``): when feasible it is the answer.
 
     Long dwells (one spline would need more than ``HOVER_INTERVALS`` intervals) become a
     :class:`HoverSolution` when ``hover``: stop at the centre, hover, leave. ``tick`` (no
@@ -944,11 +948,13 @@ def shortest_feasible_dwell(
 
     ``guess = (T, p)`` (e.g. from a solved region of the same size and speeds with a similar
     turn: its answer and margin exponent ``s ~ T^-p``) starts the search at ``T`` instead of the
-    lower bound and steps with ``p``: about 3 SOCPs instead of 4-5; islands below the guess
-    are not looked for. Feasible islands skipped by a step can be missed. A numerical failure
-    counts as infeasible. ``trace`` lists ``(T, "solved" | "infeasible" | ...)`` of every SOCP
-    (margin SOCPs by ``s <= 1``). If no ``T <= t_max`` is feasible, raises
-    :class:`InfeasibleRegion`.
+    lower bound and steps with ``p`` (up to 200: nearly straight passes are that steep): its
+    first trial, just above ``T``, is the minimum-jerk SOCP, so a good guess takes 2 SOCPs
+    (that one and an infeasible margin trial just below), about 3 on average instead of 4-5;
+    islands below the guess are not looked for. Feasible islands skipped by a step can be
+    missed. A numerical failure counts as infeasible. ``trace`` lists ``(T, "solved" |
+    "infeasible" | ...)`` of every SOCP (margin SOCPs by ``s <= 1``). If no ``T <= t_max`` is
+    feasible, raises :class:`InfeasibleRegion`.
     """
     if not growth > 1.0 or not 0.0 < rel_tol < 1.0:
         raise ValueError("need growth > 1 and 0 < rel_tol < 1")
