@@ -228,9 +228,11 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
     import signal
 
     problem = tmp_path / "problem.yaml"
-    assert ftop("scenario", "--pois", "80", "--seed", "1", "-o", str(problem)).returncode == 0
+    assert ftop("scenario", "--pois", "400", "--size", "1000", "--seed", "1", "-o",
+                str(problem)).returncode == 0
     out = tmp_path / "plan.json"
-    # several cruise speeds: planning takes many seconds (and forks region workers)
+    # 400 POIs and several cruise speeds: planning takes several seconds (about 6 s here, and
+    # forks region workers), so that the 2.5 s case interrupts it mid-plan
     process = subprocess.Popen(
         [FTOP, "plan", str(problem), "-o", str(out), "--plot", str(tmp_path / "plan.png"),
          "--cruise-fractions", "1,0.95,0.9,0.85,0.8,0.75,0.7"],

@@ -1,7 +1,7 @@
-"""``python -m ftop_core.cli``: the ``ftop`` command."""
+"""``python -m ftop_core.cli``: the ``ftop`` command (Ctrl-C during start-up handled as there)."""
 
 import sys
 
-from .commands import main
+from . import main
 
 sys.exit(main())
