@@ -45,7 +45,7 @@ def test_output_is_prefixed_logged_and_waitable(tmp_path):
     log = tmp_path / "run.log"
     with Launcher(log_path=log, echo=seen.append) as launcher:
         child = launcher.start(ProcessSpec("talker", python("print('ready', flush=True)\n"
-                                                            "import time; time.sleep(30)")))
+                                                            "import signal; signal.pause()")))
         assert child.wait_for_output(lambda line: line == "ready", timeout=20)
     assert "[talker] ready" in seen
     assert "[talker] ready" in log.read_text()
@@ -85,10 +85,11 @@ def test_sigint_first_then_escalation_and_reverse_order(tmp_path):
 
 def test_grandchildren_do_not_outlive_the_launcher(tmp_path):
     spawner = python("""
-        import subprocess, sys, time
-        child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+        import signal, subprocess, sys
+        # both live until they are stopped
+        child = subprocess.Popen([sys.executable, "-c", "import signal; signal.pause()"])
         print(child.pid, flush=True)
-        time.sleep(60)
+        signal.pause()
     """)
     with Launcher() as launcher:
         parent = launcher.start(ProcessSpec("spawner", spawner, stop_timeout=2.0))
