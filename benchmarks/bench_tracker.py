@@ -151,11 +151,6 @@ def baseline(rate: float, seconds: float, load: int) -> dict[str, float]:
             "count": len(arrivals)}
 
 
-def label(scheduling: str) -> str:
-    """Short column label of MavlinkLink.scheduling: normal or fifoN."""
-    return "fifo" + scheduling.split()[1] if scheduling.startswith("SCHED_FIFO") else "normal"
-
-
 def free_udp_port() -> int:
     """A UDP port on loopback that is free now."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
@@ -247,7 +242,9 @@ def measure(rate: float, seconds: float, load: int, trajectory, priority: int = 
     wire = (inside - before) * 1000.0
     return {
         "phase": phase,
-        "scheduling": tracker.link.scheduling,
+        "sched": (f"fifo{tracker.link.realtime_priority}" if tracker.link.realtime_priority
+                  else "normal"),
+        "refused": tracker.link.scheduling_refused,
         "count": int(arrivals.size),
         "p50": float(np.percentile(intervals, 50)),
         "p99": float(np.percentile(intervals, 99)),
@@ -289,14 +286,14 @@ def main() -> int:
                       f"{b['p50']:7.2f} {b['p99']:7.2f} {b['max']:7.2f}   (a bare sender on "
                       "the same deadlines)")
             r = measure(rate, args.seconds, load, trajectory, priority)
-            print(f"{rate:5.0f} {load:4d} {label(r['scheduling']):>6} {r['phase']:>9} "
+            print(f"{rate:5.0f} {load:4d} {r['sched']:>6} {r['phase']:>9} "
                   f"{r['count']:5d} {r['p50']:7.2f} "
                   f"{r['p99']:7.2f} {r['max']:7.2f} {r['cpu']:6.1f} "
                   f"{r['eval_to_write_p50']:11.3f} / {r['eval_to_write_p99']:.3f} "
                   f"{r['eval_to_arrival_p50']:13.3f} / {r['eval_to_arrival_p99']:.3f}",
                   flush=True)
-            if r["scheduling"].startswith("normal ("):
-                print(f"      I/O thread: {r['scheduling']}")
+            if r["refused"]:
+                print(f"      I/O thread: SCHED_FIFO {priority} refused: {r['refused']}")
     periods = ", ".join(f"{1000 / float(r):g}" for r in args.rates.split(","))
     print(f"goal: p99 within 2 ms of the period ({periods} ms); {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f} at the end")

@@ -233,13 +233,14 @@ class TrackerNode(Node):
             thread_priority=settings.thread_priority,
         )
         self.tracker.start()
-        scheduling = self.tracker.link.scheduling
+        link = self.tracker.link
+        scheduling = link.scheduling
         self.get_logger().info(
             f"MAVLink {settings.mavlink_url} as {settings.system_id}/{settings.component_id}, "
             f"autopilot {settings.flight.autopilot}, {1.0 / settings.flight.setpoint_period:g} "
             f"Hz, auto_start {settings.flight.auto_start}, I/O thread {scheduling}"
         )
-        if scheduling.startswith("normal ("):
+        if link.scheduling_refused:
             self.get_logger().warning(
                 f"setpoint_thread_priority {settings.thread_priority}: the MAVLink I/O thread "
                 f"runs with {scheduling}; setpoints may leave late on a saturated CPU")

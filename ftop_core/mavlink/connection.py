@@ -268,9 +268,10 @@ class MavlinkLink:
         if isinstance(thread_priority, bool) or not 0 <= int(thread_priority) <= 99:
             raise ValueError(f"thread_priority must be 0..99, got {thread_priority!r}")
         self._thread_priority = int(thread_priority)
-        #: How the I/O thread is scheduled, once it runs: "normal", "SCHED_FIFO N", or
-        #: "normal (SCHED_FIFO N refused: why)".
-        self.scheduling = "normal"
+        #: The I/O thread's SCHED_FIFO priority in effect once it runs (0: normal scheduling).
+        self.realtime_priority = 0
+        #: Why the requested SCHED_FIFO was refused ("" when it was not, or not requested).
+        self.scheduling_refused = ""
         if not 1 <= int(system_id) <= 255 or not 0 <= int(component_id) <= 255:
             raise ValueError(f"system_id 1..255 and component_id 0..255, got "
                              f"{system_id}, {component_id}")
@@ -417,21 +418,30 @@ class MavlinkLink:
         except (OSError, ValueError):
             pass
 
+    @property
+    def scheduling(self) -> str:
+        """How the I/O thread is scheduled, as said in logs.
+
+        "normal", "SCHED_FIFO N", or "normal (SCHED_FIFO N refused: why)".
+        """
+        if self.realtime_priority:
+            return f"SCHED_FIFO {self.realtime_priority}"
+        if self.scheduling_refused:
+            return f"normal (SCHED_FIFO {self._thread_priority} refused: {self.scheduling_refused})"
+        return "normal"
+
     def _set_scheduling(self) -> None:
         """SCHED_FIFO for this (the I/O) thread when asked for; :attr:`scheduling` says."""
         priority = self._thread_priority
-        if priority == 0:
-            self._scheduled.set()
-            return
         try:
-            # pid 0 is the calling thread on Linux (sched_setscheduler acts per thread)
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            if priority:
+                # pid 0 is the calling thread on Linux (sched_setscheduler acts per thread)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                self.realtime_priority = priority
         except (AttributeError, OSError) as error:
-            reason = getattr(error, "strerror", None) or str(error)
-            self.scheduling = f"normal (SCHED_FIFO {priority} refused: {reason})"
-        else:
-            self.scheduling = f"SCHED_FIFO {priority}"
-        self._scheduled.set()
+            self.scheduling_refused = getattr(error, "strerror", None) or str(error)
+        finally:
+            self._scheduled.set()
 
     def _run(self) -> None:
         self._set_scheduling()
