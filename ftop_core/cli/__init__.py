@@ -14,55 +14,28 @@ from typing import Any
 
 __all__ = ["EXIT_BAD_INPUT", "CommandError", "build_parser", "main", "write_samples_csv"]
 
-_EXIT_INTERRUPTED = 130
-
-
-class _StartUpInterrupt:
-    """SIGINT handler while the commands are imported: remember it, answer it afterwards.
-
-    A KeyboardInterrupt raised inside a C extension's import (numpy's) comes out as an
-    ImportError with a long message, so during the imports SIGINT is only recorded; once they
-    are done, the handler raises KeyboardInterrupt as Python's own would.
-    """
-
-    def __init__(self) -> None:
-        self.importing = True
-        self.received = False
-
-    def __call__(self, signum: int, frame: object) -> None:
-        if self.importing:
-            self.received = True
-            return
-        raise KeyboardInterrupt
-
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ftop`` console script (:func:`ftop_core.cli.commands.main`)."""
     import signal
-    import threading
 
-    handler = None
-    previous: Any = None
-    # only from the main thread, and an ignored SIGINT stays ignored (a background job)
-    if (threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
-        handler = _StartUpInterrupt()
-        previous = signal.signal(signal.SIGINT, handler)
+    from .interrupt import EXIT_INTERRUPTED, install
+
+    command = ["ftop"]
+    installed = install(command, deferred=True)  # commands.main takes this handler over
     try:
         try:
             from .commands import main as run
         finally:
-            if handler is not None:
-                handler.importing = False
-        if handler is not None and handler.received:
-            raise KeyboardInterrupt
+            if installed is not None:
+                installed[0].resume()
         return run(argv)
     except KeyboardInterrupt:
-        print("ftop: interrupted", file=sys.stderr)
-        return _EXIT_INTERRUPTED
+        print(f"{command[0]}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
-        if handler is not None:
-            signal.signal(signal.SIGINT, previous)
+        if installed is not None:
+            signal.signal(signal.SIGINT, installed[1])
 
 
 def __getattr__(name: str) -> Any:

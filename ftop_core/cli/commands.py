@@ -22,7 +22,6 @@ import json
 import os
 import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -35,11 +34,11 @@ from ..fileio import OutputFiles, write_text_atomic
 from ..planning.planfile import Plan, save_plan
 from ..planning.problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
+from .interrupt import EXIT_INTERRUPTED, CtrlC, install
 
 __all__ = ["main"]
 
 EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 EXIT_INTERNAL = 1
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
 #: Longest error line printed (a safety net: messages quote values through short_repr).
@@ -327,29 +326,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _CtrlC:
-    """SIGINT while :func:`main` runs: KeyboardInterrupt in this process, once.
-
-    Forked worker processes (planning and experiment pools) inherit the handler and ignore
-    Ctrl-C: the parent stops them when it unwinds, so only one line is printed. A second
-    Ctrl-C while the first is being handled ends the process at once with the same line.
-    """
-
-    def __init__(self, command: list[str]) -> None:
-        self.command = command  # filled in once the subcommand is known
-        self.pid = os.getpid()
-        self.seen = False
-
-    def __call__(self, signum: int, frame: object) -> None:
-        if os.getpid() != self.pid:
-            return
-        if self.seen:
-            os.write(2, f"{self.command[0]}: interrupted\n".encode())
-            os._exit(EXIT_INTERRUPTED)
-        self.seen = True
-        raise KeyboardInterrupt
-
-
 def _one_line(text: str) -> str:
     """An error message as one readable line (escaped line breaks, cut in the middle)."""
     line = text.replace("\r", "\\r").replace("\n", "\\n")
@@ -361,14 +337,13 @@ def _one_line(text: str) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ftop`` console script; returns the exit status (module docstring)."""
-    command = ["ftop"]
-    # not from a thread (signal handlers belong to the main thread), and not where SIGINT is
-    # ignored (a background job, nohup): then Ctrl-C is not ours to handle
-    handler_installed = (threading.current_thread() is threading.main_thread()
-                         and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN)
-    previous = None
-    if handler_installed:
-        previous = signal.signal(signal.SIGINT, _CtrlC(command))
+    current = signal.getsignal(signal.SIGINT)
+    installed = None
+    if isinstance(current, CtrlC):  # the entry point's (ftop_core.cli.main): name it
+        command = current.command
+    else:
+        command = ["ftop"]
+        installed = install(command)
     for stream in (sys.stdout, sys.stderr):  # file names that are not UTF-8 still print
         try:
             stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
@@ -404,8 +379,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_INTERNAL
     finally:
-        if handler_installed and previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        if installed is not None:
+            signal.signal(signal.SIGINT, installed[1])
 
 
 if __name__ == "__main__":
