@@ -18,7 +18,10 @@ Interfaces (relative names):
 - subscribes ``pose`` (geometry_msgs/PoseStamped, BEST_EFFORT depth 100) or ``odom``
   (nav_msgs/Odometry) when ``use_odom``; ``pois`` (ftop_msgs/PoiArray, RELIABLE depth 10).
 - publishes ``measurements`` (ftop_msgs/PoiMeasurement) and ``field_truth``
-  (ftop_msgs/PoiValues), RELIABLE, VOLATILE, depth 100; ``/diagnostics`` (bad-input counts).
+  (ftop_msgs/PoiValues), RELIABLE, VOLATILE, depth 100; ``/diagnostics`` (bad-input counts,
+  ``measurement_subscriptions``). Every change of the matched ``measurements`` subscriptions
+  is logged (``measurements: N subscription(s) matched``): the topic is VOLATILE, so only
+  from then on does a subscriber get every measurement.
 
 A new POI set keeps the value of every surviving id; new ids draw an initial value.
 
@@ -45,6 +48,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header
@@ -150,7 +154,9 @@ class SyntheticFieldNode(Node):
         self._problem: Problem | None = None
         self._seed = int(self.get_parameter("seed").value)
         self._measurements = 0
-        self._measurement_pub = self.create_publisher(PoiMeasurement, "measurements", DATA_QOS)
+        self._measurement_pub = self.create_publisher(
+            PoiMeasurement, "measurements", DATA_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self._on_measurements_matched))
         self._truth_pub = self.create_publisher(PoiValues, "field_truth", DATA_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                       DATA_QOS)
@@ -215,6 +221,15 @@ class SyntheticFieldNode(Node):
             return
         self._set_problem(problem)
 
+    def _on_measurements_matched(self, info: QoSPublisherMatchedInfo) -> None:
+        """Log every change of the matched `measurements` subscriptions.
+
+        The topic is VOLATILE: a measurement published before an estimator's subscription is
+        matched never reaches it, so the log says from when on one can count on delivery.
+        """
+        self.get_logger().info(
+            f"measurements: {info.current_count} subscription(s) matched")
+
     def _now(self) -> int:
         return self.get_clock().now().nanoseconds
 
@@ -259,6 +274,7 @@ class SyntheticFieldNode(Node):
                   + ", ".join(f"{k} x{n}" for k, n in sorted(new.items()))) if new else
                  "inputs ok") + f"; sampling rate {self._rate.current}", self.get_namespace(),
                 {**dict(self._issues.counts), "measurements_published": self._measurements,
+                 "measurement_subscriptions": self._measurement_pub.get_subscription_count(),
                  **self._rate.diagnostics()},
             )],
         ))

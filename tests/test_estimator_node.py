@@ -15,6 +15,7 @@ test down but never changes what the nodes see.
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import signal
 import sys
@@ -144,19 +145,20 @@ class World:
                 for status in array.status if status.name.startswith(f"/{node_name}:")]
 
     def handshake(self, *node_names: str, subscribers: int = 1,
-                  measurements_between_nodes: bool = False) -> None:
+                  measurements_from: PythonChild | None = None) -> None:
         """Discovery, then /clock = T0 until every node has published diagnostics at T0.
 
-        ``measurements_between_nodes``: also until the graph shows a node's `measurements`
-        publisher and subscription besides this test's own (the field's first measurement is
-        VOLATILE: published before the two nodes discovered each other it is lost).
+        ``measurements_from``: the synthetic_field child whose measurements an estimator takes;
+        also until the field itself logs two matched `measurements` subscriptions (the
+        estimator's and this test's). The topic is VOLATILE: a measurement published before
+        the field's writer matched the estimator's reader is lost, and this test's own view of
+        the graph does not tell when the two nodes have matched each other.
         """
         self.wait(lambda: self.pose_pub.get_subscription_count() >= subscribers,
                   "the nodes' pose subscriptions", DISCOVERY_TIMEOUT)
-        if measurements_between_nodes:
-            self.wait(lambda: self.node.count_publishers("measurements") >= 2
-                      and self.node.count_subscribers("measurements") >= 2,
-                      "the nodes' measurements publisher and subscription", DISCOVERY_TIMEOUT)
+        if measurements_from is not None:
+            self.wait(lambda: matched_measurement_subscriptions(measurements_from) >= 2,
+                      "the field's two matched measurements subscriptions", DISCOVERY_TIMEOUT)
         self.wait(lambda: self.clock_pub.get_subscription_count() >= len(node_names),
                   "the nodes' /clock subscriptions", DISCOVERY_TIMEOUT)
         # a node publishes diagnostics at T0 once (its sim-time timer fires at the first /clock)
@@ -207,6 +209,14 @@ def logged(child: PythonChild, text: str) -> int:
     """How many output lines of the child so far contain ``text``."""
     child.describe()  # reads what the child has printed
     return sum(text in line for line in child.output)
+
+
+def matched_measurement_subscriptions(field: PythonChild) -> int:
+    """The last count synthetic_field logged of its matched `measurements` subscriptions."""
+    field.describe()
+    counts = [int(match.group(1)) for line in field.output
+              if (match := re.search(r"measurements: (\d+) subscription\(s\) matched", line))]
+    return counts[-1] if counts else 0
 
 
 def _stamp(stamp) -> int:
@@ -421,7 +431,7 @@ def test_flying_the_plan_with_the_synthetic_field_consistent_and_at_the_bound(wo
     estimator = start_node("estimator_node", *common, f"measurement_wait_s:={wait / S}")
     try:
         world.handshake("estimator_node", "synthetic_field", subscribers=2,
-                        measurements_between_nodes=True)
+                        measurements_from=field)
         start_ns = T0 + 370_000_000  # the loop starts 0.37 s after the first instant
         world.trajectory_pub.publish(trajectory_to_msg(
             PrefixedTrajectory(loop=loop), result, trajectory_id=1, start_ns=start_ns,
@@ -585,7 +595,8 @@ def test_sampling_rate_is_the_problem_files_unless_set_as_in_the_planner(world, 
     world.node.create_subscription(PoiEstimateArray, "/p/estimates", at_one_hz.append,
                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     try:
-        world.handshake("estimator_node", "synthetic_field", "p/estimator_node", subscribers=2)
+        world.handshake("estimator_node", "synthetic_field", "p/estimator_node", subscribers=2,
+                        measurements_from=field)
         world.wait(lambda: world.pois_pub.get_subscription_count() >= 2, "the pois subscriptions",
                    DISCOVERY_TIMEOUT)
         estimated = world.estimated_until(2.0, lag_ns=wait)
