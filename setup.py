@@ -8,7 +8,7 @@ PACKAGE_NAME = "ftop_ros"
 
 # Console scripts. Nodes are added here as `name = ftop_ros.module:main`.
 CONSOLE_SCRIPTS = [
-    "ftop = ftop_core.cli:main",
+    "ftop = ftop_core.cli:console",
     "planner_node = ftop_ros.planner_node:main",
     "estimator_node = ftop_ros.estimator_node:main",
     "synthetic_field = ftop_ros.synthetic_field:main",

@@ -6,7 +6,7 @@ import os
 import secrets
 import signal
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from types import TracebackType
 
@@ -62,11 +62,15 @@ class OutputFiles:
     so an output that cannot be written fails at once, before anything is computed or
     replaced. Writers write to the temporary paths; :meth:`commit` renames them all into
     place. Leaving the ``with`` block without committing (an error, Ctrl-C) removes the
-    temporary files and leaves every existing output as it was.
+    temporary files and leaves every existing output as it was. ``on_commit`` is called once
+    all are in place, while SIGINT is still held off (the ftop command marks its work done
+    there, so a Ctrl-C from then on does not report an interruption).
     """
 
-    def __init__(self, error: type[Exception] = OSError, inputs: Iterable[str | Path] = ()):
+    def __init__(self, error: type[Exception] = OSError, inputs: Iterable[str | Path] = (),
+                 on_commit: Callable[[], None] | None = None):
         self._error = error
+        self._on_commit = on_commit
         self._inputs = [Path(p) for p in inputs]
         self._staged: list[tuple[Path, Path, str]] = []  # (final, temporary, flag)
 
@@ -121,6 +125,8 @@ class OutputFiles:
                     raise self._error(f"{flag} {final}: cannot write: "
                                       f"{failure.strerror or failure}") from None
             self._staged.clear()
+            if self._on_commit is not None:
+                self._on_commit()
         finally:
             if masked:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)

@@ -252,6 +252,65 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["problem.yaml"]
 
 
+_COMMIT_WITH_A_CTRL_C = """
+import os, signal, sys
+from pathlib import Path
+from ftop_core.cli.interrupt import install, outputs_committed
+from ftop_core.fileio import OutputFiles
+
+install(["ftop test"])
+marks_done = sys.argv[2] == "marks-done"
+
+def during_the_renames():
+    os.kill(os.getpid(), signal.SIGINT)  # SIGINT is blocked here: it stays pending
+    if marks_done:
+        outputs_committed()
+
+try:
+    with OutputFiles(on_commit=during_the_renames) as outputs:
+        outputs.reserve(Path(sys.argv[1]), "-o").write_text("done")
+        outputs.commit()
+    os.kill(os.getpid(), signal.SIGINT)  # and one after
+    print("completed")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+@pytest.mark.parametrize("hook, expected", [("marks-done", "completed"),
+                                            ("only-kills", "interrupted")])
+def test_ctrl_c_during_or_after_the_commit_does_not_report_an_interruption(tmp_path, hook,
+                                                                           expected):
+    """Exit 130 promises nothing was written: once the outputs are in place Ctrl-C is ignored.
+
+    The contrast case (the hook only sends the signal) shows the pending SIGINT does arrive
+    when the renames are over: without the commit hook it would interrupt completed work.
+    """
+    output = tmp_path / "out.txt"
+    child = subprocess.run([sys.executable, "-c", _COMMIT_WITH_A_CTRL_C, str(output), hook],
+                           capture_output=True, text=True, timeout=60)
+    assert child.returncode == 0 and child.stdout.strip() == expected, child.stderr
+    assert output.read_text() == "done"
+
+
+def test_the_console_entry_point_leaves_ctrl_c_ignored_for_the_interpreters_teardown(tmp_path):
+    """After the exit status is decided a Ctrl-C cannot kill the process by SIGINT."""
+    output = tmp_path / "problem.yaml"
+    code = ("import os, signal, sys\n"
+            "from ftop_core.cli import console\n"
+            "sys.argv = ['ftop', 'scenario', '--pois', '3', '--seed', '1', '-o', "
+            f"{str(output)!r}]\n"
+            "status = console()\n"
+            "ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN\n"
+            "os.kill(os.getpid(), signal.SIGINT)\n"
+            "print(status, ignored)\n"
+            "sys.exit(status)\n")
+    child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           timeout=60)
+    assert (child.returncode, child.stdout.split()) == (0, ["0", "True"]), child.stderr
+    assert output.is_file()
+
+
 def test_a_closed_pipe_ends_quietly():
     read_end, write_end = os.pipe()
     os.close(read_end)  # the reader is gone before anything is written (`ftop ... | head`)

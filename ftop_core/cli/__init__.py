@@ -12,11 +12,27 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["EXIT_BAD_INPUT", "CommandError", "build_parser", "main", "write_samples_csv"]
+__all__ = ["EXIT_BAD_INPUT", "CommandError", "build_parser", "console", "main",
+           "write_samples_csv"]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ftop`` console script (:func:`ftop_core.cli.commands.main`)."""
+def console() -> int:
+    """Entry point of the ``ftop`` console script and of ``python -m ftop_core.cli``.
+
+    :func:`main` for a process that ends when it returns: SIGINT stays ignored from then on.
+    The exit status is decided (and any output is in place); CPython would otherwise restore
+    the default action during its teardown, and a Ctrl-C there would kill the process by
+    SIGINT after completed work.
+    """
+    return main(exiting=True)
+
+
+def main(argv: Sequence[str] | None = None, *, exiting: bool = False) -> int:
+    """Run the ``ftop`` command (:func:`ftop_core.cli.commands.main`); the exit status.
+
+    ``exiting``: the process ends after this (:func:`console`); otherwise the caller's SIGINT
+    handler is restored.
+    """
     import signal
 
     from .interrupt import EXIT_INTERRUPTED, install
@@ -35,7 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     finally:
         if installed is not None:
-            signal.signal(signal.SIGINT, installed[1])
+            signal.signal(signal.SIGINT, signal.SIG_IGN if exiting else installed[1])
 
 
 def __getattr__(name: str) -> Any:

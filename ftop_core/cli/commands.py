@@ -34,7 +34,7 @@ from ..fileio import OutputFiles, write_text_atomic
 from ..planning.planfile import Plan, save_plan
 from ..planning.problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
-from .interrupt import EXIT_INTERRUPTED, CtrlC, install
+from .interrupt import EXIT_INTERRUPTED, CtrlC, install, outputs_committed
 
 __all__ = ["main"]
 
@@ -116,7 +116,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     if args.output in (None, "-"):
         sys.stdout.write(text)
     else:
-        with OutputFiles(CommandError) as outputs:
+        with OutputFiles(CommandError, on_commit=outputs_committed) as outputs:
             write_text_atomic(outputs.reserve(args.output, "-o"), text)
             outputs.commit()
         print(f"wrote {args.output}: {len(problem.pois)} POIs", file=sys.stderr)
@@ -213,7 +213,8 @@ def write_samples_csv(plan_result: Plan, path: str | Path, step: float) -> int:
 def _cmd_plan(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.dt) and args.dt > 0):
         raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
-    with OutputFiles(CommandError, inputs=[args.problem]) as outputs:
+    with OutputFiles(CommandError, inputs=[args.problem],
+                     on_commit=outputs_committed) as outputs:
         plan_path = outputs.reserve(args.output, "-o")
         samples_path = outputs.reserve(args.samples, "--samples") if args.samples else None
         plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None

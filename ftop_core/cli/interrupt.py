@@ -13,7 +13,7 @@ import signal
 import threading
 from typing import Any
 
-__all__ = ["EXIT_INTERRUPTED", "CtrlC", "install"]
+__all__ = ["EXIT_INTERRUPTED", "CtrlC", "install", "outputs_committed"]
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 
@@ -26,6 +26,8 @@ class CtrlC:
     raises it. Forked worker processes (planning and experiment pools) inherit the handler
     and ignore Ctrl-C: the parent stops them when it unwinds, so only one line is printed. A
     second Ctrl-C while the first is being handled ends the process at once with that line.
+    Once :meth:`finish` was called (the command's outputs are in place) Ctrl-C is ignored: it
+    can no longer undo anything, and exit 130 promises that nothing was written.
     """
 
     def __init__(self, command: list[str], deferred: bool = False) -> None:
@@ -34,10 +36,11 @@ class CtrlC:
         self.seen = False
         self.deferred = deferred
         self.pending = False
+        self.finished = False
 
     def __call__(self, signum: int, frame: object) -> None:
         """The signal handler."""
-        if os.getpid() != self.pid:
+        if os.getpid() != self.pid or self.finished:
             return
         if self.deferred:
             self.pending = True
@@ -47,6 +50,11 @@ class CtrlC:
             os._exit(EXIT_INTERRUPTED)
         self.seen = True
         raise KeyboardInterrupt
+
+    def finish(self) -> None:
+        """The work is done (outputs committed): ignore Ctrl-C from now on."""
+        self.finished = True
+        self.pending = False
 
     def resume(self) -> None:
         """End the deferral; a SIGINT received meanwhile is raised now."""
@@ -68,3 +76,15 @@ def install(command: list[str], deferred: bool = False) -> tuple[CtrlC, Any] | N
         return None
     handler = CtrlC(command, deferred)
     return handler, signal.signal(signal.SIGINT, handler)
+
+
+def outputs_committed() -> None:
+    """Tell the installed :class:`CtrlC`, if any, that the command's outputs are in place.
+
+    Called by :meth:`ftop_core.fileio.OutputFiles.commit` while SIGINT is still blocked, so a
+    Ctrl-C that arrived during the renames is ignored rather than reported as an interruption
+    of work that was completed.
+    """
+    handler = signal.getsignal(signal.SIGINT)
+    if isinstance(handler, CtrlC):
+        handler.finish()

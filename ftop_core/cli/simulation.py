@@ -24,6 +24,7 @@ from ..errors import PlanFormatError
 from ..fileio import OutputFiles
 from ..planning.planfile import load_plan
 from ..planning.problem import load_problem
+from .interrupt import outputs_committed
 
 __all__ = ["register"]
 
@@ -135,7 +136,8 @@ class ProgressLine:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ..simulation.simulate import plot_flight, save_flight, shortfalls, simulate_plan
 
-    with OutputFiles(_command_error_type(), inputs=[args.problem, args.plan]) as outputs:
+    with OutputFiles(_command_error_type(), inputs=[args.problem, args.plan],
+                     on_commit=outputs_committed) as outputs:
         flight_path = outputs.reserve(args.output, "-o")
         plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
         problem = load_problem(args.problem)
