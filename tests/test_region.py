@@ -212,9 +212,10 @@ def test_search_result_is_minimal_to_tolerance():
 @pytest.mark.parametrize("exponent", [1.0, 20.0, 150.0])
 def test_a_guided_search_finds_the_unguided_answer_from_any_nearby_guess(turn, error,
                                                                           exponent):
-    # the guess of a neighbour (its answer off by `error`, any local exponent): the same
-    # shortest dwell to the tolerance, a trajectory within every limit (dense sampling), and
-    # an infeasible duration within the tolerance below it (minimal, as unguided)
+    # the guess of a neighbour (its shortest dwell off by `error`, any local exponent): the
+    # same shortest dwell to the tolerance, a trajectory within every limit (dense sampling),
+    # and minimal as unguided: an infeasible duration within the tolerance below it, or the
+    # answer within the tolerance of the physical lower bound (checked infeasible below it)
     limits = Limits(16.0, A_MAX, 400.0)
     region = turn_region(turn, 16.0)
     rel_tol = 0.005
@@ -225,8 +226,33 @@ def test_a_guided_search_finds_the_unguided_answer_from_any_nearby_guess(turn, e
     assert abs(found - plain) <= rel_tol * max(found, plain) * 1.02
     assert_trajectory_ok(region, limits, guided.solution)
     below = [t for t, status in guided.trace if status != "solved" and t < found]
-    assert below and max(below) >= found * (1.0 - rel_tol * 1.02)
-    assert not solve_region(region, limits, max(below)).feasible
+    if below and max(below) >= found * (1.0 - rel_tol * 1.02):
+        assert not solve_region(region, limits, max(below)).feasible
+    else:
+        assert found <= guided.lower_bound * (1.0 + rel_tol)
+        assert not solve_region(region, limits, guided.lower_bound * (1.0 - rel_tol)).feasible
+    assert max(below, default=guided.lower_bound) <= guided.root <= found
+
+
+@pytest.mark.parametrize("turn", [10.0, 60.0, 120.0, 170.0])
+@pytest.mark.parametrize("speed", [8.0, 16.0])
+def test_the_root_estimate_lies_in_the_final_bracket_and_guides_to_two_socps(turn, speed):
+    """DwellResult.root is inside (largest infeasible trial, answer]; as a guess it is good.
+
+    A guess at a region's own root (an exact neighbour) brackets the answer in the first two
+    trials (or one, next to the lower bound) and gives the same answer to the tolerance.
+    """
+    limits = Limits(16.0, A_MAX, 400.0)
+    region = turn_region(turn, speed)
+    rel_tol = 0.005
+    plain = shortest_feasible_dwell(region, limits, rel_tol=rel_tol)
+    found = plain.solution.duration
+    below = [t for t, status in plain.trace if status != "solved" and t < found]
+    assert max(below, default=plain.lower_bound) <= plain.root <= found
+    guided = shortest_feasible_dwell(region, limits, rel_tol=rel_tol,
+                                     guess=(plain.root, plain.exponent))
+    assert abs(guided.solution.duration - found) <= rel_tol * found * 1.02
+    assert guided.n_solves <= 2, guided.trace
 
 
 def test_t_min_is_respected():

@@ -331,7 +331,8 @@ class _RegionSolver:
         self.limits, self.rate, self.options, self.pool = limits, rate, options, pool
         self.progress = progress
         self.cache: dict[tuple, RegionSolution | InfeasibleRegion] = {}
-        # shape -> (turn, shortest dwell, margin exponent) of solved regions (for guesses)
+        # shape -> (turn, shortest dwell (DwellResult.root), margin exponent) of solved
+        # regions (for guesses)
         self.history: dict[tuple, list[tuple[float, float, float]]] = {}
         self.solves = 0
         self.solver_time = 0.0
@@ -469,7 +470,7 @@ class _RegionSolver:
         return [self.cache[key] for key in keys]  # type: ignore[misc]
 
     def _guess(self, region: Region, t_min: float) -> tuple[float, float] | None:
-        """(answer, exponent) from the solved regions of this shape with the nearest turns."""
+        """(shortest dwell, exponent) from the solved regions of this shape nearest in turn."""
         solved = self.history.get(_shape(region, t_min))
         if not solved:
             return None
@@ -500,8 +501,9 @@ class _RegionSolver:
         self.solver_time += result.solver_time_s
         self.cache[key] = result.solution
         if result.solution.duration > result.lower_bound * (1.0 + 1e-6):  # not at a bound
+            root = result.root if math.isfinite(result.root) else result.solution.duration
             self.history.setdefault(_shape(region, t_min), []).append(
-                (_turn(region), result.solution.duration, result.exponent))
+                (_turn(region), root, result.exponent))
 
     def stretched(self, region: Region, current: RegionSolution | HoverSolution,
                   duration: float) -> RegionSolution | HoverSolution:

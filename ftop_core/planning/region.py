@@ -266,6 +266,11 @@ class DwellResult:
     lower_bound: float = float("nan")
     trace: tuple[tuple[float, str], ...] = field(default=(), repr=False)
     exponent: float = float("nan")  # p of the margin s ~ T^-p near the answer, if measured
+    #: Estimate of the shortest feasible duration itself [s]: the answer is the feasible end
+    #: of the final bracket, up to ``rel_tol`` above it (the s = 1 crossing interpolated in
+    #: the bracket where both margins are known, else its geometric middle; the answer where
+    #: there is no bracket). A neighbour's guess aims at this, not at the answer.
+    root: float = float("nan")
 
 
 #: Knot-interval counts used (about 10 % apart above 14): every count is rounded up to one of
@@ -990,12 +995,24 @@ def shortest_feasible_dwell(
 
     def done(solution: RegionSolution) -> DwellResult:
         exponent = float("nan")
-        if (lo is not None and hi is not None and math.isfinite(lo[1]) and hi[1] > 0.0
-                and lo[1] > hi[1]):
+        margins = (lo is not None and hi is not None and math.isfinite(lo[1]) and hi[1] > 0.0
+                   and lo[1] > hi[1] and hi[0] > lo[0])
+        if margins:
             exponent = math.log(lo[1] / hi[1]) / math.log(hi[0] / lo[0])
         if not math.isfinite(exponent) and guess is not None:
             exponent = guess[1]  # no bracket of two margins: the neighbour's exponent
-        return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace), exponent)
+        answer = solution.duration
+        # the bracket below the answer: the largest infeasible trial, else the lower bound
+        # (nothing below it is feasible) when the answer is within the tolerance of it
+        low = lo[0] if lo is not None and lo[0] < answer else (
+            t_lb if answer <= t_lb * (1.0 + rel_tol) else answer)
+        root = math.sqrt(low * answer)
+        if margins and hi is not None and abs(hi[0] - answer) <= 1e-12 * answer:
+            assert lo is not None
+            fraction = math.log(lo[1]) / (math.log(lo[1]) - math.log(hi[1]))
+            root = math.exp(math.log(lo[0]) + fraction * math.log(hi[0] / lo[0]))
+        return DwellResult(solution, n_solves, solver_time, t_lb, tuple(trace), exponent,
+                           min(max(root, low), answer))
 
     lo: tuple[float, float] | None = None  # (T, s) of the largest infeasible trial so far
     hi: tuple[float, float, RegionSolution] | None = None  # smallest feasible trial
@@ -1027,8 +1044,27 @@ def shortest_feasible_dwell(
     prior = 1.0  # s ~ T^-p; p = 1 overshoots a time-scaled path's p = 2
     steepest = 2.0  # largest exponent a step trusts
     guided = False
+    if guess is not None and t_min < physical and guess[0] <= t_lb * (1.0 + rel_tol):
+        # the neighbour's shortest dwell is within the tolerance of this region's lower bound:
+        # a feasible trial at the top of that window is the answer, one SOCP (nothing shorter
+        # than the bound is feasible); just above it closes the bracket from below; otherwise
+        # the search goes on upward from there
+        near = min(t_lb * (1.0 + 0.95 * rel_tol), t_max)
+        solution = exact(near)
+        if solution.feasible:
+            return done(solution)
+        lo = (near, math.inf)
+        above = min(near * (1.0 + 0.9 * rel_tol), t_max)
+        solution = exact(above)
+        if solution.feasible:
+            return done(solution)
+        lo = (above, math.inf)
+        duration = min(above * (1.0 + blind), t_max)
+        blind = min(2.0 * blind, growth - 1.0)
     if guess is not None and guess[0] > t_lb * (1.0 + rel_tol) and t_min < physical:
-        duration = min(guess[0] * (1.0 + 0.4 * rel_tol), t_max)
+        # the guess estimates the shortest feasible dwell itself (DwellResult.root): the first
+        # two trials, just above and just below it, bracket it within the tolerance
+        duration = min(guess[0] * (1.0 + 0.475 * rel_tol), t_max)
         if math.isfinite(guess[1]):
             # a neighbour's local exponent near its root, also a steep one (a nearly straight
             # pass: s falls by orders of magnitude within a per cent of T)
