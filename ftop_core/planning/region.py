@@ -951,12 +951,14 @@ def shortest_feasible_dwell(
     :class:`HoverSolution` when ``hover``: stop at the centre, hover, leave. ``tick`` (no
     arguments) is called after every SOCP; it may raise to stop the search.
 
-    ``guess = (T, p)`` (e.g. from a solved region of the same size and speeds with a similar
-    turn: its answer and margin exponent ``s ~ T^-p``) starts the search at ``T`` instead of the
-    lower bound and steps with ``p`` (up to 200: nearly straight passes are that steep): its
-    first trial, just above ``T``, is the minimum-jerk SOCP, so a good guess takes 2 SOCPs
-    (that one and an infeasible margin trial just below), about 3 on average instead of 4-5;
-    islands below the guess are not looked for. Feasible islands skipped by a step can be
+    ``guess = (T, p)`` (e.g. from solved regions of the same size and speeds with similar
+    turns: their shortest dwell :attr:`DwellResult.root`, interpolated, and margin exponent
+    ``s ~ T^-p``) starts the search at ``T`` instead of the lower bound and steps with ``p``
+    (up to 200: nearly straight passes are that steep): its first trial, just above ``T``, is
+    the minimum-jerk SOCP, so a good guess takes 2 SOCPs (that one and an infeasible margin
+    trial just below), 2.2 on average on the paper scenario instead of 4-5; a guess within
+    ``rel_tol`` of the lower bound takes one (a feasible trial at the top of that window).
+    Islands below the guess are not looked for. Feasible islands skipped by a step can be
     missed. A numerical failure counts as infeasible. ``trace`` lists ``(T, "solved" |
     "infeasible" | ...)`` of every SOCP (margin SOCPs by ``s <= 1``). If no ``T <= t_max`` is
     feasible, raises :class:`InfeasibleRegion`.
