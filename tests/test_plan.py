@@ -348,3 +348,35 @@ def test_congruent_regions_are_solved_once_and_the_plan_still_holds():
         t_in, t_out = result.trajectory.dwell[poi.id]
         xy = result.trajectory.sample(np.linspace(t_in, t_out, 1001)).position[:, :2]
         assert np.hypot(*(xy - poi.position[:2]).T).max() <= poi.radius * (1 + 1e-6)
+
+
+def test_a_split_tour_in_worker_processes_gives_the_same_plan_and_cancels(monkeypatch):
+    """A tour above SPLIT_MIN (scaled down here) has its parts searched by the plan's workers.
+
+    Same order and plan as in one process; a cancel while the workers hold the parts stops
+    them.
+    """
+    import multiprocessing
+
+    from ftop_core.errors import PlanCancelled
+    from ftop_core.planning import tour
+
+    monkeypatch.setattr(tour, "MATRIX_MAX", 30)
+    monkeypatch.setattr(tour, "SPLIT_MIN", 60)
+    problem = paper_scenario(70, seed=3)
+    serial = plan(problem, PlanOptions(workers=1))
+    parallel = plan(problem, PlanOptions(workers=2))
+    assert list(parallel.order) == list(serial.order)
+    assert parallel.loop_time == serial.loop_time
+    check_guarantees(problem, parallel)
+    stages = []
+
+    def cancel_in_the_tour(stage, fraction):
+        stages.append((stage, fraction))
+        if stage == "tour" and fraction > 0.0:  # a part came back from a worker
+            raise PlanCancelled("newer request")
+
+    with pytest.raises(PlanCancelled):
+        plan(problem, PlanOptions(workers=2), progress=cancel_in_the_tour)
+    assert {stage for stage, _ in stages} == {"tour"}
+    assert multiprocessing.active_children() == []

@@ -384,3 +384,45 @@ def test_large_tour_path_gives_the_same_tour(monkeypatch):
     monkeypatch.setattr(tour, "MATRIX_MAX", 0)
     large = visit_order(pts, kicks_per_node=2)
     np.testing.assert_array_equal(small, large)
+
+
+def _small_parts(monkeypatch) -> None:
+    """Parts of at most 100 POIs from 200 POIs on (the sizes of a 4000-POI tour, scaled)."""
+    from ftop_core.planning import tour
+
+    monkeypatch.setattr(tour, "MATRIX_MAX", 100)
+    monkeypatch.setattr(tour, "SPLIT_MIN", 200)
+
+
+def test_a_part_keeps_its_ends_and_gets_no_longer():
+    from ftop_core.planning.tour import _improve_part
+
+    pts = np.random.default_rng(5).uniform(0.0, 600.0, size=(120, 2))
+    path = _improve_part((pts, (0, 0, 0), 800, 8, 50, 0.1))
+    assert sorted(path) == list(range(120)) and path[0] == 0 and path[-1] == 119
+
+    def path_length(order):
+        return float(np.linalg.norm(np.diff(pts[order], axis=0), axis=1).sum())
+
+    assert path_length(path) < path_length(list(range(120)))  # from a random order: shorter
+    # a path's optimum with fixed ends: no 2-opt move inside it shortens it (dense check)
+    best = path_length(path)
+    for i in range(1, 119):
+        for j in range(i + 1, 119):
+            trial = path[:i] + path[i:j + 1][::-1] + path[j + 1:]
+            assert path_length(trial) >= best - 1e-9
+
+
+def test_a_split_tour_is_the_same_in_worker_processes_and_close_to_the_whole(monkeypatch):
+    """Above SPLIT_MIN the tour's parts may run anywhere: same tour; its length stays close."""
+    import multiprocessing
+
+    pts = np.random.default_rng(11).uniform(0.0, 1500.0, size=(450, 2))
+    whole = tour_length(pts, visit_order(pts, seed=2))
+    _small_parts(monkeypatch)
+    here = visit_order(pts, seed=2)
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        there = visit_order(pts, seed=2, map_parts=lambda f, jobs: pool.imap(f, jobs))
+    np.testing.assert_array_equal(here, there)
+    assert sorted(here.tolist()) == list(range(450))
+    assert tour_length(pts, here) <= 1.02 * whole

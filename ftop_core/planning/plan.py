@@ -54,6 +54,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import PlanningError
+from . import tour as _tour
 from .gka import GkaInput, GkaResult, greedy_knockdown, optimal_observations
 from .observability import region_intervals, worst_phase_bound
 from .planfile import Plan, Slowdown
@@ -294,6 +295,31 @@ class _Pool:
                 self.pool.terminate()  # nothing more is wanted from the workers
             self.pool.join()
             self.pool = None
+
+
+def _tour_parts_in(pool: _Pool, pois: int, report: ProgressCallback
+                   ) -> Callable[[Callable, list], Iterator] | None:
+    """visit_order's ``map_parts``: the parts of a large tour in the plan's worker processes.
+
+    None (the parts one after the other in this process) below SPLIT_MIN POIs or without
+    workers. Progress is reported (and a cancel noticed) while the workers search.
+    """
+    workers = pool.get(pois) if pois >= _tour.SPLIT_MIN else None
+    if workers is None:
+        return None
+
+    def map_parts(function: Callable, jobs: list) -> Iterator:
+        done = 0
+
+        def tick() -> None:
+            report("tour", done / len(jobs))
+
+        for result in _windowed(workers, function, jobs, pool.size, tick):
+            done += 1
+            tick()
+            yield result
+
+    return map_parts
 
 
 class _Infeasible(Exception):
@@ -853,18 +879,19 @@ def plan(
     report = progress or _no_progress
     started = time.perf_counter()
     check_problem(problem)
-    report("tour", 0.0)
-    order = visit_order(problem.centres_xy, seed=options.tour_seed,
-                        progress=lambda fraction: report("tour", fraction))
-    geometry = tour_geometry(problem.centres_xy, problem.radii, order)
-    report("tour", 1.0)
-    tour_time = time.perf_counter() - started
-    best: Plan | None = None
-    failure: InfeasibleRegion | None = None
-    tried: list[dict] = []
     pool = _Pool(options.workers)
     finished = False
     try:
+        report("tour", 0.0)
+        order = visit_order(problem.centres_xy, seed=options.tour_seed,
+                            progress=lambda fraction: report("tour", fraction),
+                            map_parts=_tour_parts_in(pool, len(problem.pois), report))
+        geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+        report("tour", 1.0)
+        tour_time = time.perf_counter() - started
+        best: Plan | None = None
+        failure: InfeasibleRegion | None = None
+        tried: list[dict] = []
         for label, speeds, chosen in _candidates(geometry, problem, options):
             give_up = math.inf
             if best is not None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -572,6 +572,8 @@ def visit_order(
     max_segment: int = 50,
     accept_slack: float = 0.1,
     progress: Callable[[float], None] | None = None,
+    map_parts: Callable[[Callable[[_PartJob], list[int]], list[_PartJob]],
+                        Iterable[list[int]]] | None = None,
 ) -> np.ndarray:
     """Visitation order of the POIs: a short closed tour over the disc centres (Sec. 4.2).
 
@@ -601,9 +603,15 @@ def visit_order(
         accept_slack: threshold-acceptance slack as a fraction of the mean edge length
             (0 = accept only tours that are not longer).
         progress: called with the fraction of kicks done every 256 kicks (it may raise).
+        map_parts: from SPLIT_MIN POIs the kicks run on consecutive parts of the tour (at
+            most MATRIX_MAX POIs each) as paths with fixed ends, in two rounds with the seams
+            moved by half a part; ``map_parts(function, jobs)`` yields ``function(job)`` for
+            every job in order, e.g. from worker processes (default: one after the other
+            here, same result).
 
     Memory and time are near-linear in N: neighbour lists from a k-d tree, distances computed
-    when needed (no N x N matrix), a journal to undo a rejected kick.
+    when needed (no N x N matrix; a matrix per part of at most MATRIX_MAX POIs), a journal to
+    undo a rejected kick.
 
     Returns:
         (N,) permutation of ``range(N)`` starting at 0 and oriented so that
@@ -615,37 +623,129 @@ def visit_order(
         raise ValueError("at least one centre is required")
     if n <= 3:
         return np.arange(n, dtype=np.intp)
-    k = min(neighbours, n - 1)
-    near = nearest(pts, k)
-    diff = pts[near] - pts[:, None, :]
-    near_d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-    order = np.argsort(near_d, axis=1, kind="stable")
-    near = np.take_along_axis(near, order, axis=1)
-    near_d = np.take_along_axis(near_d, order, axis=1)
+    near, near_d = _neighbour_lists(pts, neighbours)
     extent = float(np.max(np.ptp(pts, axis=0)))
     eps = 1e-10 * max(1.0, extent)
 
     matrix = _distance_matrix(pts) if n <= MATRIX_MAX else None
-    ls = _LocalSearch(pts, near.tolist(), near_d.tolist(), _nearest_neighbour(pts), eps, matrix)
+    ls = _LocalSearch(pts, near, near_d, _nearest_neighbour(pts), eps, matrix)
     ls.push(*range(n))
     ls.run(None if progress is None else lambda: progress(0.0))
 
     n_kicks = max(int(min_kicks), int(round(kicks_per_node * n)))
     if max_kicks is not None:
         n_kicks = min(n_kicks, int(max_kicks))
-    rng = np.random.default_rng(seed)
-    t = ls.t
+    if n < SPLIT_MIN:
+        rng = np.random.default_rng(seed)
+        return _canonical(_kicks(ls, n_kicks, rng, max_segment, accept_slack, progress))
+    # consecutive parts of the tour, each a path with fixed ends improved on its own (with
+    # its own distance matrix), then joined; twice, the second time with the seams moved by
+    # half a part, half of the kicks each time
+    count = -(-n // MATRIX_MAX)
+    joined = ls.t
+    for round_ in range(2):
+        shift = 0 if round_ == 0 else round(n / count / 2)
+        tour = joined[shift:] + joined[:shift]
+        bounds = [round(k * n / count) for k in range(count + 1)]
+        stretches = [tour[bounds[k]:bounds[k + 1]] for k in range(count)]
+        jobs = [(pts[stretch], (seed, round_, k), round(n_kicks * len(stretch) / n / 2),
+                 neighbours, max_segment, accept_slack) for k, stretch in enumerate(stretches)]
+        if map_parts is None:
+            def each(k: int, round_: int = round_) -> Callable[[float], None] | None:
+                if progress is None:
+                    return None
+                return lambda fraction: progress((round_ * count + k + fraction) / (2 * count))
+            paths = [_improve_part(job, each(k)) for k, job in enumerate(jobs)]
+        else:
+            paths = list(map_parts(_improve_part, jobs))
+        joined = [stretch[i] for stretch, path in zip(stretches, paths, strict=True)
+                  for i in path]
+    ls = _LocalSearch(pts, near, near_d, joined, eps, matrix)
+    ls.push(*range(n))
+    ls.run(None if progress is None else lambda: progress(1.0))
+    return _canonical(ls.t)
+
+
+#: From this many POIs the kicks of :func:`visit_order` run on consecutive parts of the
+#: locally optimal tour (at most MATRIX_MAX POIs each) separately, as paths with fixed ends
+#: (``map_parts`` may run them in several processes); a local search of the whole tour joins
+#: them. Either way the tour depends only on the inputs and the seed.
+SPLIT_MIN = 2000
+
+#: A part's job: its points in path order, seed, kicks, neighbours, max_segment, accept_slack.
+_PartJob = tuple[np.ndarray, tuple[int, ...], int, int, int, float]
+
+
+def _neighbour_lists(pts: np.ndarray, neighbours: int) -> tuple[list, list]:
+    """The ``neighbours`` nearest other points of every point and their distances, nearest first."""
+    k = min(neighbours, pts.shape[0] - 1)
+    near = nearest(pts, k)
+    diff = pts[near] - pts[:, None, :]
+    near_d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    order = np.argsort(near_d, axis=1, kind="stable")
+    near = np.take_along_axis(near, order, axis=1)
+    near_d = np.take_along_axis(near_d, order, axis=1)
+    return near.tolist(), near_d.tolist()
+
+
+def _improve_part(job: _PartJob, progress: Callable[[float], None] | None = None) -> list[int]:
+    """A part of the tour improved as a path from its first to its last point (fixed ends).
+
+    The path is searched as a cycle whose closing edge (last -> first) has a distance of
+    ``-inf`` in the part's matrix: no move removes it, and no kick cuts it. Returns the
+    visiting order of the job's points, from 0 to the last one.
+    """
+    pts, seed, n_kicks, neighbours, max_segment, accept_slack = job
+    m = pts.shape[0]
+    if m > MATRIX_MAX:
+        raise ValueError(f"a part has at most {MATRIX_MAX} points, got {m}")
+    near, near_d = _neighbour_lists(pts, neighbours)
+    eps = 1e-10 * max(1.0, float(np.max(np.ptp(pts, axis=0))))
+    ls = _LocalSearch(pts, near, near_d, list(range(m)), eps, _distance_matrix(pts))
+    ls.d[m - 1][0] = ls.d[0][m - 1] = -math.inf
+    cycle = _kicks(ls, n_kicks, np.random.default_rng(list(seed)), max_segment, accept_slack,
+                   progress, keep=(m - 1, 0))
+    first = cycle.index(0)
+    path = cycle[first:] + cycle[:first]
+    if path[-1] != m - 1:  # the closing edge follows 0: the path runs the other way round
+        path = path[:1] + path[:0:-1]
+    if path[-1] != m - 1:
+        raise AssertionError("the closing edge of a part was removed")
+    return path
+
+
+def _kicks(ls: _LocalSearch, n_kicks: int, rng: np.random.Generator, max_segment: int,
+           accept_slack: float, progress: Callable[[float], None] | None,
+           keep: tuple[int, int] | None = None) -> list[int]:
+    """The iterated local search of :func:`visit_order` from ``ls``'s tour; the best tour.
+
+    ``keep`` = (u, v): the edge u - v stays in the tour (kicks that would cut it are skipped,
+    results without it rejected).
+    """
+    n, t, eps = ls.n, ls.t, ls.eps
     seg_max = max(1, min(int(max_segment), (n - 2) // 2))
     starts = rng.integers(0, n, size=n_kicks).tolist()
     lens_b = rng.integers(1, seg_max + 1, size=n_kicks).tolist()
     lens_c = rng.integers(1, seg_max + 1, size=n_kicks).tolist()
     best_t, best_len = t[:], ls.length
     slack = float(accept_slack) * ls.length / n  # fraction of the mean edge length (m)
-    small = matrix is not None  # small tours: copying the tour is cheaper than a journal
+    small = n <= MATRIX_MAX  # small tours: copying the tour is cheaper than a journal
     pos = ls.pos
+
+    def kept() -> bool:
+        assert keep is not None
+        u, v = keep
+        return t[(pos[u] + 1) % n] == v or t[pos[u] - 1] == v
+
     for kick, (start, len_b, len_c) in enumerate(zip(starts, lens_b, lens_c, strict=True)):
         if progress is not None and kick % 256 == 0:
             progress(kick / n_kicks)
+        if keep is not None:
+            cut = {t[(start + offset - 1) % n] for offset in (0, len_b, len_b + len_c)}
+            u, v = keep
+            if ((u in cut and t[(pos[u] + 1) % n] == v)
+                    or (v in cut and t[(pos[v] + 1) % n] == u)):
+                continue  # the kick would cut the kept edge
         saved_len = ls.length
         if small:
             saved_t, saved_pos = t[:], pos[:]
@@ -653,9 +753,10 @@ def visit_order(
             ls.journal = []
         ls.segment_swap(start, len_b, len_c)
         ls.run()
-        if ls.length < best_len - eps:
+        intact = keep is None or kept()
+        if intact and ls.length < best_len - eps:
             best_t, best_len = t[:], ls.length
-        elif ls.length > saved_len + eps + slack:
+        elif not intact or ls.length > saved_len + eps + slack:
             if small:
                 t[:] = saved_t
                 pos[:] = saved_pos
@@ -663,7 +764,7 @@ def visit_order(
                 ls.undo()
             ls.length = saved_len
         ls.journal = None
-    return _canonical(best_t)
+    return best_t
 
 
 # ----------------------------------------------------------------------------------------------
