@@ -252,6 +252,13 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path, delay):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["problem.yaml"]
 
 
+def _sigint_as_from_a_terminal() -> None:
+    """SIGINT at its default in the child (a test run in the background inherits it ignored)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 _COMMIT_WITH_A_CTRL_C = """
 import os, signal, sys
 from pathlib import Path
@@ -288,7 +295,8 @@ def test_ctrl_c_during_or_after_the_commit_does_not_report_an_interruption(tmp_p
     """
     output = tmp_path / "out.txt"
     child = subprocess.run([sys.executable, "-c", _COMMIT_WITH_A_CTRL_C, str(output), hook],
-                           capture_output=True, text=True, timeout=60)
+                           capture_output=True, text=True, timeout=60,
+                           preexec_fn=_sigint_as_from_a_terminal)
     assert child.returncode == 0 and child.stdout.strip() == expected, child.stderr
     assert output.read_text() == "done"
 
@@ -306,7 +314,7 @@ def test_the_console_entry_point_leaves_ctrl_c_ignored_for_the_interpreters_tear
             "print(status, ignored)\n"
             "sys.exit(status)\n")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                           timeout=60)
+                           timeout=60, preexec_fn=_sigint_as_from_a_terminal)
     assert (child.returncode, child.stdout.split()) == (0, ["0", "True"]), child.stderr
     assert output.is_file()
 
