@@ -297,29 +297,18 @@ class _Pool:
             self.pool = None
 
 
-def _tour_parts_in(pool: _Pool, pois: int, report: ProgressCallback
+def _tour_parts_in(pool: _Pool, pois: int, tick: Callable[[], None]
                    ) -> Callable[[Callable, list], Iterator] | None:
     """visit_order's ``map_parts``: the parts of a large tour in the plan's worker processes.
 
     None (the parts one after the other in this process) below SPLIT_MIN POIs or without
-    workers. Progress is reported (and a cancel noticed) while the workers search.
+    workers. ``tick`` is called while the workers search (it repeats the last progress, so
+    a cancel is noticed).
     """
     workers = pool.get(pois) if pois >= _tour.SPLIT_MIN else None
     if workers is None:
         return None
-
-    def map_parts(function: Callable, jobs: list) -> Iterator:
-        done = 0
-
-        def tick() -> None:
-            report("tour", done / len(jobs))
-
-        for result in _windowed(workers, function, jobs, pool.size, tick):
-            done += 1
-            tick()
-            yield result
-
-    return map_parts
+    return lambda function, jobs: _windowed(workers, function, jobs, pool.size, tick)
 
 
 class _Infeasible(Exception):
@@ -882,10 +871,16 @@ def plan(
     pool = _Pool(options.workers)
     finished = False
     try:
-        report("tour", 0.0)
-        order = visit_order(problem.centres_xy, seed=options.tour_seed,
-                            progress=lambda fraction: report("tour", fraction),
-                            map_parts=_tour_parts_in(pool, len(problem.pois), report))
+        tour_done = [0.0]  # the tour's last progress, repeated while workers search parts
+
+        def tour_progress(fraction: float) -> None:
+            tour_done[0] = fraction
+            report("tour", fraction)
+
+        tour_progress(0.0)
+        order = visit_order(problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
+                            map_parts=_tour_parts_in(pool, len(problem.pois),
+                                                     lambda: report("tour", tour_done[0])))
         geometry = tour_geometry(problem.centres_xy, problem.radii, order)
         report("tour", 1.0)
         tour_time = time.perf_counter() - started

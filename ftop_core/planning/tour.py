@@ -657,7 +657,11 @@ def visit_order(
                 return lambda fraction: progress((round_ * count + k + fraction) / (2 * count))
             paths = [_improve_part(job, each(k)) for k, job in enumerate(jobs)]
         else:
-            paths = list(map_parts(_improve_part, jobs))
+            paths = []
+            for path in map_parts(_improve_part, jobs):
+                paths.append(path)
+                if progress is not None:
+                    progress((round_ * count + len(paths)) / (2 * count))
         joined = [stretch[i] for stretch, path in zip(stretches, paths, strict=True)
                   for i in path]
     ls = _LocalSearch(pts, near, near_d, joined, eps, matrix)
@@ -719,8 +723,8 @@ def _kicks(ls: _LocalSearch, n_kicks: int, rng: np.random.Generator, max_segment
            keep: tuple[int, int] | None = None) -> list[int]:
     """The iterated local search of :func:`visit_order` from ``ls``'s tour; the best tour.
 
-    ``keep`` = (u, v): the edge u - v stays in the tour (kicks that would cut it are skipped,
-    results without it rejected).
+    ``keep`` = (u, v): kicks that would cut the edge u - v are skipped (the caller gives it
+    distance -inf in the matrix, so no move of the local search removes it).
     """
     n, t, eps = ls.n, ls.t, ls.eps
     seg_max = max(1, min(int(max_segment), (n - 2) // 2))
@@ -732,20 +736,14 @@ def _kicks(ls: _LocalSearch, n_kicks: int, rng: np.random.Generator, max_segment
     small = n <= MATRIX_MAX  # small tours: copying the tour is cheaper than a journal
     pos = ls.pos
 
-    def kept() -> bool:
-        assert keep is not None
-        u, v = keep
-        return t[(pos[u] + 1) % n] == v or t[pos[u] - 1] == v
-
     for kick, (start, len_b, len_c) in enumerate(zip(starts, lens_b, lens_c, strict=True)):
         if progress is not None and kick % 256 == 0:
             progress(kick / n_kicks)
         if keep is not None:
-            cut = {t[(start + offset - 1) % n] for offset in (0, len_b, len_b + len_c)}
             u, v = keep
-            if ((u in cut and t[(pos[u] + 1) % n] == v)
-                    or (v in cut and t[(pos[v] + 1) % n] == u)):
-                continue  # the kick would cut the kept edge
+            left = pos[u] if t[(pos[u] + 1) % n] == v else pos[v]  # the kept edge's left end
+            if (left - start + 1) % n in (0, len_b, len_b + len_c):
+                continue  # the kick cuts the edges leaving positions start - 1 + these
         saved_len = ls.length
         if small:
             saved_t, saved_pos = t[:], pos[:]
@@ -753,10 +751,9 @@ def _kicks(ls: _LocalSearch, n_kicks: int, rng: np.random.Generator, max_segment
             ls.journal = []
         ls.segment_swap(start, len_b, len_c)
         ls.run()
-        intact = keep is None or kept()
-        if intact and ls.length < best_len - eps:
+        if ls.length < best_len - eps:
             best_t, best_len = t[:], ls.length
-        elif not intact or ls.length > saved_len + eps + slack:
+        elif ls.length > saved_len + eps + slack:
             if small:
                 t[:] = saved_t
                 pos[:] = saved_pos
