@@ -337,10 +337,14 @@ def _one_line(text: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ftop`` console script; returns the exit status (module docstring)."""
+    """Run one ``ftop`` command; the exit status (module docstring).
+
+    Called by :func:`ftop_core.cli.main` (the console script's path), whose Ctrl-C handler it
+    takes over, or directly, when it installs its own.
+    """
     current = signal.getsignal(signal.SIGINT)
     installed = None
-    if isinstance(current, CtrlC):  # the entry point's (ftop_core.cli.main): name it
+    if isinstance(current, CtrlC):  # ftop_core.cli.main's: name the command in it
         command = current.command
     else:
         command = ["ftop"]

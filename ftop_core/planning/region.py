@@ -956,8 +956,9 @@ def shortest_feasible_dwell(
     ``s ~ T^-p``) starts the search at ``T`` instead of the lower bound and steps with ``p``
     (up to 200: nearly straight passes are that steep): its first trial, just above ``T``, is
     the minimum-jerk SOCP, so a good guess takes 2 SOCPs (that one and an infeasible margin
-    trial just below), 2.2 on average on the paper scenario instead of 4-5; a guess within
-    ``rel_tol`` of the lower bound takes one (a feasible trial at the top of that window).
+    trial just below; ``benchmarks/bench_plan.py`` prints 2.4-2.7 SOCPs per region over
+    whole paper-scenario plans, unguided searches included); a guess within ``rel_tol`` of
+    the lower bound takes one (a feasible trial at the top of that window).
     Islands below the guess are not looked for. Feasible islands skipped by a step can be
     missed. A numerical failure counts as infeasible. ``trace`` lists ``(T, "solved" |
     "infeasible" | ...)`` of every SOCP (margin SOCPs by ``s <= 1``). If no ``T <= t_max`` is
