@@ -6,8 +6,12 @@ beyond that to keep the paper's POI density.  The gap is measured against the ex
 optimum for N = 10 and against the best of several much longer runs with other seeds ("best
 known") for larger N.
 
-Usage:  python benchmarks/bench_tour.py [--instances K] [--long]
+Usage:  python benchmarks/bench_tour.py [--instances K] [--long] [--split 2000 4000]
 (``--long`` also computes the best-known reference for N = 1000, which takes a minute.)
+``--split N ...``: tours of the paper scenario (``paper_scenario(N, 0, size)``, the sizes of
+``bench_plan.py``) above SPLIT_MIN, searched in parts as plan() does (two worker processes)
+and as one search of the whole (SPLIT_MIN raised above N), for tour seeds 0-2: time and
+length of each, and the split tour's length relative to the whole one's.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from ftop_core.planning import tour as tour_module  # noqa: E402
 from ftop_core.planning.tour import exact_tour, tour_length, visit_order  # noqa: E402
 
 RADIUS = 10.0  # m
@@ -54,12 +59,45 @@ def reference_length(pts: np.ndarray, n_long: int, kicks_per_node: float) -> flo
     )
 
 
+def bench_split(counts: list[int], seeds: int = 3) -> None:
+    """Split tour (parts in two processes) against one search of the whole, per tour seed."""
+    import multiprocessing
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_plan import size_for
+
+    from ftop_core.evaluation.scenario import paper_scenario
+
+    print(f"{'N':>5} {'seed':>4} {'split [s]':>9} {'whole [s]':>9} {'split [m]':>11} "
+          f"{'whole [m]':>11} {'longer [%]':>10}")
+    split_min = tour_module.SPLIT_MIN
+    for n in counts:
+        pts = paper_scenario(n, seed=0, size=size_for(n)).centres_xy
+        for seed in range(seeds):
+            with multiprocessing.get_context("fork").Pool(2) as pool:
+                split, t_split = timed_order(
+                    pts, seed=seed, map_parts=lambda f, jobs, p=pool: p.imap(f, jobs))
+            tour_module.SPLIT_MIN = n + 1
+            try:
+                whole, t_whole = timed_order(pts, seed=seed)
+            finally:
+                tour_module.SPLIT_MIN = split_min
+            a, b = tour_length(pts, split), tour_length(pts, whole)
+            print(f"{n:5d} {seed:4d} {t_split:9.2f} {t_whole:9.2f} {a:11.1f} {b:11.1f} "
+                  f"{100.0 * (a / b - 1.0):10.3f}", flush=True)
+
+
 def main() -> None:
     """Print run time and gap per instance size, then the gap statistics vs Held-Karp."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--instances", type=int, default=5, help="instances per size")
     parser.add_argument("--long", action="store_true", help="reference for N = 1000 too")
+    parser.add_argument("--split", type=int, nargs="+", metavar="N",
+                        help="only: split against whole tours at these sizes")
     args = parser.parse_args()
+    if args.split:
+        bench_split(args.split)
+        return
 
     # (N, instances, long runs, kicks per node of the long runs); long runs = 0 -> no gap
     plan = [
