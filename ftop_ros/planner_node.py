@@ -6,7 +6,8 @@ Interfaces (relative names, so a namespace per vehicle works; QoS written per to
   and latched publishers match): a new POI set (or new noise values) replaces the current one.
   An empty ``header.frame_id`` is taken to mean ``frame_id`` (logged as a warning); any other
   frame is rejected. ``vehicle_limits`` (ftop_msgs/VehicleLimits; RELIABLE, TRANSIENT_LOCAL,
-  depth 1: the tracker latches it): the autopilot's limits.
+  depth 1: the tracker latches it): the autopilot's limits. ``state`` (ftop_msgs/TrackerState;
+  RELIABLE, TRANSIENT_LOCAL, depth 1): what the vehicle flies (below).
 - publishes ``trajectory`` (ftop_msgs/Trajectory), ``path`` (nav_msgs/Path), ``markers``
   (visualization_msgs/MarkerArray: POI discs coloured by their bound) and ``status``
   (ftop_msgs/PlannerStatus), all RELIABLE + TRANSIENT_LOCAL, depth 1.
@@ -32,11 +33,24 @@ Timing contract (ftop_msgs/Trajectory): a replanned trajectory has
 budget (plus a margin) after the transition computation starts, and checked again against the
 stamp taken just before publication (recomputed for a later switch if it no longer holds). The
 switch time ``t_s`` is that instant or one of the next segment boundaries of the active
-trajectory (:func:`ftop_core.planning.transition.replan_transition`); the new trajectory starts
+trajectory (:func:`ftop_core.planning.transition.replan_within`); the new trajectory starts
 with a transition from the active one's position, velocity and acceleration at ``t_s``. The
 transition respects the new limits or, when no transition within them leaves the active state
-(limits were lowered), the larger of the old and new limits. The first trajectory has no
-transition and starts when it is published. All stamps come from the node's clock.
+(limits were lowered), the larger of the old and new limits, never above the vehicle's. The
+first trajectory has no transition and starts when it is published. All stamps come from the
+node's clock.
+
+Following the tracker (:mod:`ftop_ros.tracker_following`): once a tracker ``state`` has
+arrived, a transition starts only from a trajectory the vehicle is flying (tracked, or
+scheduled right after the tracked one); a trajectory that was refused, never joined, or is no
+longer tracked (hold, pilot, link lost, failsafe, a state older than
+``tracker_state_timeout_s``) is never a transition source: the new trajectory then has no
+transition, starts when it is published, and the tracker joins it by its own approach from the
+measured state. ``status`` says which source a transition used (``transition_source``). When
+the tracker refuses the published trajectory (``refused_trajectory_id``), the planner replans
+once within the limits the refusal names (request source ``tracker``), and never again for
+the trajectory of that replan. Without any tracker state (a planner alone) every published
+trajectory counts as flown, as before.
 
 A failed plan (infeasible limits, any error) publishes a ``failed`` status with the reason and
 keeps the previous trajectory published; the node stays up. SIGINT or SIGTERM, in any state,
@@ -45,6 +59,7 @@ cancels the running plan and exits with status 0.
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -58,7 +73,7 @@ import rclpy
 from ftop_core.stop_signals import stop_on_signals
 
 try:
-    from ftop_msgs.msg import PlannerStatus, PoiArray, VehicleLimits
+    from ftop_msgs.msg import PlannerStatus, PoiArray, TrackerState, VehicleLimits
     from ftop_msgs.msg import Trajectory as TrajectoryMsg
 except ModuleNotFoundError as missing:  # pragma: no cover - a half-built colcon workspace
     raise ModuleNotFoundError(
@@ -95,10 +110,11 @@ from ftop_core.planning.problem import Poi, Problem, ProblemError
 from ftop_core.planning.region import Limits
 from ftop_core.planning.transition import (
     PrefixedTrajectory,
-    Transition,
     TransitionError,
-    replan_transition,
+    replan_within,
+    widest_limits,
 )
+from ftop_core.planning.vehicle_limits import cap_limits
 from ftop_ros.conversions import (
     markers_from_plan,
     ns_to_time,
@@ -122,6 +138,14 @@ from ftop_ros.planner_settings import (
     vehicle_limit_values,
 )
 from ftop_ros.problem_loading import check_problem_path, load_problem_file
+from ftop_ros.tracker_following import (
+    ActiveTrajectory,
+    TrackerView,
+    TransitionSource,
+    combined_limits,
+    refusal_limits,
+    transition_source,
+)
 
 __all__ = [
     "EXIT_CONFIGURATION_ERROR",
@@ -237,6 +261,8 @@ class _Active:
     problem: Problem
     limits: Limits  # the largest limits anywhere on it (loop and transition)
     resolved: ResolvedLimits
+    source: TransitionSource  # where its transition starts (from_id 0: none)
+    refusal_replan: bool = False  # planned for the tracker's refusal of its predecessor
 
 
 class PlannerNode(Node):
@@ -262,6 +288,12 @@ class PlannerNode(Node):
         self._status_lock = threading.Lock()
         self._state_lock = threading.Lock()
         self._vehicle_limits: VehicleLimitValues | None = None
+        # The tracker's latest state (one reference, replaced by the executor), the limits its
+        # last refusal named (they cap every plan until the vehicle's limits change) and the
+        # trajectories whose refusal has been answered.
+        self._tracker: TrackerView | None = None
+        self._refusal_limits: VehicleLimitValues | None = None
+        self._refusals_answered: set[int] = set()
         # Worker-owned state (read elsewhere under _state_lock or as one reference).
         self._input: _Input | None = None
         self._file_problem: Problem | None = None
@@ -276,6 +308,8 @@ class PlannerNode(Node):
         self._pois_sub = self.create_subscription(PoiArray, "pois", self._on_pois, POI_QOS)
         self.create_subscription(VehicleLimits, "vehicle_limits", self._on_vehicle_limits,
                                  LATCHED_QOS)
+        self._state_sub = self.create_subscription(TrackerState, "state", self._on_tracker_state,
+                                                   LATCHED_QOS)
         self.create_service(Trigger, "replan", self._on_replan)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -440,6 +474,7 @@ class PlannerNode(Node):
         if values == self._vehicle_limits:
             return
         self._vehicle_limits = values
+        self._refusal_limits = None  # a refusal judged the old limits
         known = ", ".join(
             f"{name} {getattr(values, name):.4g}"
             for name in ("v_max", "a_max", "lean_angle_max", "j_max")
@@ -450,6 +485,55 @@ class PlannerNode(Node):
             self.get_logger().info(f"{text} (not used: use_vehicle_limits is false)")
             return
         self._submit("vehicle_limits", text)
+
+    def _on_tracker_state(self, message: TrackerState) -> None:
+        """Follow what the vehicle flies; answer a refusal of the published trajectory once."""
+        try:
+            refused = tuple(
+                (str(q), float(v), float(limit)) for q, v, limit in zip(
+                    message.refused_quantities, message.refused_values, message.refused_limits,
+                    strict=True)
+            )
+        except ValueError:
+            refused = ()  # malformed lists: the refusal's limits cannot be read
+        view = TrackerView(str(message.phase_name), int(message.trajectory_id),
+                           int(message.refused_trajectory_id), refused, str(message.message),
+                           time.monotonic())
+        previous, self._tracker = self._tracker, view
+        if previous is None:
+            self.get_logger().info(f"following the tracker's state on "
+                                   f"{self._state_sub.topic_name} (phase {view.phase})")
+        active = self._active
+        refused_id = view.refused_trajectory_id
+        if active is None or refused_id != active.trajectory_id or (
+            refused_id in self._refusals_answered
+        ):
+            return
+        self._refusals_answered.add(refused_id)
+        self._answer_refusal(active, view)
+
+    def _answer_refusal(self, active: _Active, view: TrackerView) -> None:
+        """Replan once within the limits a refusal names; never for a refusal replan's own."""
+        named = "; ".join(f"{q} {v:.4g} > {limit:.4g}" for q, v, limit in view.refused)
+        what = f"the tracker refused trajectory {active.trajectory_id} ({named or view.message})"
+        if active.refusal_replan:
+            self._reject_new("tracker", f"{what}, which was planned within the limits of its "
+                             "refusal of the previous trajectory: not replanning again (check "
+                             "the tracker's limits against vehicle_limits)")
+            return
+        if not self._settings["use_vehicle_limits"]:
+            self._reject_new("tracker", f"{what}: not replanning (use_vehicle_limits is false)")
+            return
+        limits = refusal_limits(view.refused)
+        if isinstance(limits, str):
+            self._reject_new("tracker", f"{what}: {limits}")
+            return
+        self._refusal_limits = combined_limits(self._refusal_limits, limits)
+        self._submit("tracker", f"{what}: replanning within those limits")
+
+    def _vehicle_caps(self) -> VehicleLimitValues | None:
+        """The vehicle's limits and those of the tracker's last refusal, together."""
+        return combined_limits(self._vehicle_limits, self._refusal_limits)
 
     def _on_replan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         del request
@@ -472,7 +556,7 @@ class PlannerNode(Node):
         """Queue a request with a snapshot of the current settings (newest wins)."""
         request = _Request(
             self._next_request_id(), source, reason, self._settings, frozenset(self._explicit),
-            self._vehicle_limits, message=message, path=path, stamp=stamp,
+            self._vehicle_caps(), message=message, path=path, stamp=stamp,
         )
         self.get_logger().info(f"request {request.request_id}: {reason}")
         self._publish_status(PlannerStatus.STATE_PLANNING, request, reason, stage="queued")
@@ -484,7 +568,7 @@ class PlannerNode(Node):
     def _reject_new(self, source: str, reason: str, stamp: Time | None = None) -> None:
         """A rejected input that never reaches the planner thread: a failed status of its own."""
         request = _Request(self._next_request_id(), source, reason, self._settings,
-                           frozenset(self._explicit), self._vehicle_limits, stamp=stamp)
+                           frozenset(self._explicit), self._vehicle_caps(), stamp=stamp)
         self._fail(request, reason)
 
     # --------------------------------------------------------------------------------- worker
@@ -633,8 +717,9 @@ class PlannerNode(Node):
         progress("tour", 0.0)
         try:
             result = plan(problem, settings.options, progress=progress)
-            published = self._publish_plan(result, problem, resolved, settings, report,
-                                           progress, token, started)
+            published = self._publish_plan(
+                result, problem, resolved, settings, report, progress, token, started,
+                refusal_replan=any(r.source == "tracker" for r in batch))
         except PlanCancelled:
             raise
         except Exception as error:  # noqa: BLE001 - any planning error is reported, not raised
@@ -651,8 +736,9 @@ class PlannerNode(Node):
             f"trajectory {active.trajectory_id}: {what}, loop {result.loop_time:g} s, worst "
             f"bound {result.max_variance:.6g}, {resolved.summary()}{notes}"
             + (f"; slower cruise: {why}" if slower else f", {result.cruise_note}")
-            + f", transition {active.trajectory.transition_duration:.3f} s, planned in "
-            f"{self._last_planning_time:.2f} s ({report.reason})"
+            + f", transition {active.trajectory.transition_duration:.3f} s from "
+            f"{active.source.text}, planned in {self._last_planning_time:.2f} s "
+            f"({report.reason})"
         )
         if slower:
             self.get_logger().warning(text)
@@ -663,9 +749,16 @@ class PlannerNode(Node):
     def _publish_plan(
         self, result: Plan, problem: Problem, resolved: ResolvedLimits,
         settings: PlannerSettings, report: _Request, progress: Callable[[str, float], None],
-        token: CancelToken, started: float,
+        token: CancelToken, started: float, *, refusal_replan: bool = False,
     ) -> _Active:
-        """Join the active trajectory (timing contract) and publish; the new active one."""
+        """Join the active trajectory (timing contract) and publish; the new active one.
+
+        The transition starts from the published trajectory only when the vehicle flies it
+        (:func:`ftop_ros.tracker_following.transition_source`); otherwise, or when no
+        transition within the vehicle's limits leaves it, the new trajectory has none and the
+        tracker joins it by its own approach. A planner alone (no tracker state ever seen)
+        behaves as before: a transition from the published trajectory, or a planning error.
+        """
         loop = result.trajectory
         vehicle = resolved.vehicle
         limits = Limits(vehicle.v_max, vehicle.a_max, vehicle.j_max)
@@ -673,19 +766,36 @@ class PlannerNode(Node):
         active = self._active
         budget_ns = settings.planning_budget_ns
         margin_ns = budget_ns // 4
-        trajectory, flown, start_ns = PrefixedTrajectory(loop=loop), limits, None
+        ceiling = self._ceiling(report, settings)
         self._wait_for_clock(report, progress)
         for attempt in range(SWITCH_ATTEMPTS):
             progress("transition", attempt / SWITCH_ATTEMPTS)
             begin_ns = clock.now().nanoseconds
-            if active is not None:
+            trajectory, flown, start_ns = PrefixedTrajectory(loop=loop), limits, None
+            following = self._tracker is not None
+            source = transition_source(
+                None if active is None else ActiveTrajectory(active.trajectory_id,
+                                                             active.source.from_id),
+                self._tracker, time.monotonic(), settings["tracker_state_timeout_s"],
+            )
+            if active is not None and source.from_id:
                 earliest_ns = max(begin_ns + budget_ns + margin_ns, active.start_ns)
-                switch, transition = self._transition(
-                    active, (earliest_ns - active.start_ns) / _NS, loop, limits
-                )
-                start_ns = active.start_ns + round(switch * _NS)
-                trajectory = transition.trajectory
-                flown = _widest(limits, transition.limits)
+                try:
+                    switch, transition = replan_within(
+                        active.trajectory, (earliest_ns - active.start_ns) / _NS, loop, limits,
+                        active_limits=active.limits, ceiling=ceiling if following else None,
+                    )
+                except TransitionError as error:
+                    if not following:
+                        raise
+                    source = TransitionSource(0, (
+                        f"none: no transition from trajectory {active.trajectory_id} within "
+                        f"the vehicle's limits ({_cut(error, 300)}); the tracker joins by its "
+                        "own approach"))
+                else:
+                    start_ns = active.start_ns + round(switch * _NS)
+                    trajectory = transition.trajectory
+                    flown = widest_limits(limits, transition.limits)
             message = trajectory_to_msg(
                 trajectory, result, trajectory_id=self._trajectory_count + 1,
                 start_ns=start_ns or 0, stamp_ns=0, frame_id=settings.frame_id,
@@ -702,15 +812,18 @@ class PlannerNode(Node):
                 "increase it"
             )
         token.finish()  # published from here on, whatever comes in
-        if start_ns is None:  # a first trajectory starts when it is published
+        if start_ns is None:  # no transition: the trajectory starts when it is published
             start_ns = stamp_ns
+        if not source.from_id and active is not None:
+            self.get_logger().info(f"trajectory {self._trajectory_count + 1}: no transition "
+                                   f"({source.text})")
         message.header.stamp = ns_to_time(stamp_ns)
         message.start_stamp = ns_to_time(start_ns)
         self._trajectory_count += 1
         self._trajectory_pub.publish(message)
         self._last_planning_time = time.perf_counter() - started
         published = _Active(self._trajectory_count, trajectory, start_ns, result, problem,
-                            flown, resolved)
+                            flown, resolved, source, refusal_replan)
         self._active = published
         self._path_pub.publish(path_from_trajectory(
             trajectory, start_ns=start_ns, stamp_ns=stamp_ns, frame_id=settings.frame_id,
@@ -720,6 +833,15 @@ class PlannerNode(Node):
             markers_from_plan(problem, result, stamp_ns=stamp_ns, frame_id=settings.frame_id)
         )
         return published
+
+    @staticmethod
+    def _ceiling(report: _Request, settings: PlannerSettings) -> Limits | None:
+        """The vehicle's caps as limits (inf where unknown), or None when they are not used."""
+        caps = report.vehicle_limits
+        if caps is None or not settings["use_vehicle_limits"]:
+            return None
+        capped = cap_limits(math.inf, math.inf, None, caps)
+        return Limits(capped.v_max, capped.a_max, capped.j_max)
 
     def _wait_for_clock(self, report: _Request, progress: Callable[[str, float], None]) -> None:
         """With use_sim_time, publish nothing before the first /clock (stamps would be 0)."""
@@ -735,21 +857,6 @@ class PlannerNode(Node):
         while self.get_clock().now().nanoseconds == 0:
             progress("waiting for /clock", 0.0)  # raises if cancelled
             self._stop.wait(0.05)
-
-    @staticmethod
-    def _transition(
-        active: _Active, earliest: float, loop: Any, limits: Limits
-    ) -> tuple[float, Transition]:
-        """(switch time since the active start, transition) at ``earliest`` s or later."""
-        try:
-            return replan_transition(active.trajectory, earliest, loop, limits)
-        except TransitionError:
-            # The state was planned with the active trajectory's limits; if they were higher
-            # (limits were lowered), the transition may use them to slow down.
-            wider = _widest(limits, active.limits)
-            if wider == limits:
-                raise
-            return replan_transition(active.trajectory, earliest, loop, wider)
 
     # ----------------------------------------------------------------------------- publishing
 
@@ -786,6 +893,8 @@ class PlannerNode(Node):
             status.worst_bound = float(active.plan.max_variance)
             (status.cruise_speed, status.slowest_link_speed, status.slower_cruise,
              status.slower_cruise_reason) = slower_cruise(active.plan)
+            status.transition_from_id = int(active.source.from_id)
+            status.transition_source = _cut(active.source.text, 400)
         shown = limits if limits is not None else (active.resolved if active else None)
         if shown is not None:
             for name in LIMIT_NAMES:
@@ -802,11 +911,6 @@ class PlannerNode(Node):
         if self._worker.is_alive():  # pragma: no cover - a plan that ignores cancellation
             self.get_logger().error("the planner thread did not stop within 10 s")
         super().destroy_node()
-
-
-def _widest(new: Limits, old: Limits) -> Limits:
-    """Speed and acceleration limits that admit both; the jerk limit of ``new``."""
-    return Limits(max(new.v_max, old.v_max), max(new.a_max, old.a_max), new.j_max)
 
 
 def _user_arguments(argv: Sequence[str]) -> list[str]:

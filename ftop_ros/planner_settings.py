@@ -7,8 +7,9 @@
 - :func:`resolve_limits`: the limits a plan uses and where each came from. A limit comes from
   the problem file unless its parameter was set (on the command line, in a parameter file or
   at run time); a parameter left alone does not override the file; without a file, the
-  parameter's default. With ``use_vehicle_limits``, the autopilot's smaller limits win
-  (lean angle as ``g tan(angle)``; a 0 field is "unknown" and ignored).
+  parameter's default. With ``use_vehicle_limits``, the autopilot's smaller limits win:
+  :func:`ftop_core.planning.vehicle_limits.cap_limits`, the same caps the tracker checks a
+  trajectory against (lean angle as ``g tan(angle)``; a 0 field is "unknown" and ignored).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 from ftop_core.planning.plan import PlanOptions
 from ftop_core.planning.problem import RANGES, Problem, Vehicle
+from ftop_core.planning.vehicle_limits import GRAVITY, VehicleLimitValues, cap_limits
 from ftop_ros.parameter_sources import (
     DEFAULT_SAMPLING_RATE_HZ,
     SAMPLING_RATE_RANGE_HZ,
@@ -44,10 +46,6 @@ __all__ = [
     "usage",
     "vehicle_limit_values",
 ]
-
-#: Standard gravity, m/s^2: a lean angle limit theta bounds the horizontal acceleration at
-#: constant altitude by GRAVITY * tan(theta).
-GRAVITY = 9.80665
 
 #: Smallest jerk limit accepted (m/s^3); 0 means none.
 MIN_JERK = 0.01
@@ -125,6 +123,10 @@ PARAMETERS: dict[str, ParameterSpec] = {
         ParameterSpec("planning_budget_s", 2.0, "A replanned trajectory starts (switches) at "
                       "least this long after it is published, s: the tracker's time to receive "
                       "it.", 0.1, 60.0),
+        ParameterSpec("tracker_state_timeout_s", 3.0, "A tracker `state` older than this, s, "
+                      "says nothing about what the vehicle flies: no transition starts from a "
+                      "trajectory that is not known to be flown (the tracker publishes its state "
+                      "at >= 1 Hz).", 0.5, 600.0),
         ParameterSpec("area_half_size_m", 10000.0, "POIs with |x| or |y| above this, m, are "
                       "rejected.", 1.0, RANGES["horizontal_position"].high),
         ParameterSpec("path_spacing_s", 0.5, "Time between the poses of the published path, s.",
@@ -140,7 +142,8 @@ PARAMETERS: dict[str, ParameterSpec] = {
 
 #: Parameters whose change triggers a replan (problem_file triggers a load, then a replan).
 REPLAN_PARAMETERS = frozenset(PARAMETERS) - {
-    "path_spacing_s", "frame_id", "problem_file", "problem_file_timeout_s", "max_pois"
+    "path_spacing_s", "frame_id", "problem_file", "problem_file_timeout_s", "max_pois",
+    "tracker_state_timeout_s",
 }
 
 #: The limits of a plan, in status order, with the parameter each comes from.
@@ -218,24 +221,6 @@ def settings_from_parameters(values: Mapping[str, Any]) -> PlannerSettings:
         workers=1,  # the node plans in a thread: never fork a multi-threaded process
     )
     return PlannerSettings(values=checked, options=options)
-
-
-@dataclass(frozen=True)
-class VehicleLimitValues:
-    """The autopilot's limits of an ftop_msgs/VehicleLimits (None = unknown)."""
-
-    autopilot: str = ""
-    v_max: float | None = None
-    a_max: float | None = None
-    lean_angle_max: float | None = None
-    j_max: float | None = None
-
-    @property
-    def a_max_from_lean(self) -> float | None:
-        """The acceleration bound g tan(lean_angle_max), m/s^2 (None if the angle is unknown)."""
-        if self.lean_angle_max is None:
-            return None
-        return GRAVITY * math.tan(self.lean_angle_max)
 
 
 def vehicle_limit_values(
@@ -329,22 +314,17 @@ def resolve_limits(
             number = None  # the parameter's 0 means "no jerk limit"
         values[name] = None if number is None else float(number)
         sources[name] = source
-    notes: dict[str, str] = {}  # per limit, the vehicle's smallest cap that won
+    notes: list[str] = []  # where the vehicle's caps won
     if vehicle_limits is not None and settings["use_vehicle_limits"]:
-        caps = {
-            "v_max": [(vehicle_limits.v_max, "v_max")],
-            "a_max": [(vehicle_limits.a_max, "a_max"),
-                      (vehicle_limits.a_max_from_lean,
-                       f"g tan(lean_angle_max {vehicle_limits.lean_angle_max or 0:.4g} rad)")],
-            "j_max": [(vehicle_limits.j_max, "j_max")],
-        }
-        for name, candidates in caps.items():
-            for cap, what in candidates:
-                current = values[name]
-                if cap is not None and (current is None or cap < current):
-                    values[name], sources[name] = cap, SOURCE_VEHICLE
-                    label = vehicle_limits.autopilot or "vehicle"
-                    notes[name] = f"{name} {cap:.4g} from the {label}'s {what}"
+        assert values["v_max"] is not None and values["a_max"] is not None
+        capped = cap_limits(values["v_max"], values["a_max"], values["j_max"], vehicle_limits)
+        label = vehicle_limits.autopilot or "vehicle"
+        for name in ("v_max", "a_max", "j_max"):
+            values[name] = getattr(capped, name)
+            cap = capped.binding.get(name)
+            if cap is not None:
+                sources[name] = SOURCE_VEHICLE
+                notes.append(f"{name} {cap.limit:.4g} from the {label}'s {cap.describe()}")
     v_max, a_max = values["v_max"], values["a_max"]
     assert v_max is not None and a_max is not None and values["altitude"] is not None
     assert values["sampling_rate"] is not None
@@ -353,7 +333,7 @@ def resolve_limits(
                         j_max=values["j_max"]),
         sampling_rate=values["sampling_rate"],
         sources=sources,
-        notes=tuple(notes.values()),
+        notes=tuple(notes),
     )
 
 

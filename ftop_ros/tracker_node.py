@@ -406,7 +406,8 @@ class TrackerNode(Node):
 
     def _publish_state(self, record: TickRecord, status: TrackerStatus) -> None:
         key = (status.phase, status.message, status.link_up, status.mode, status.armed,
-               status.trajectory_id, status.last_error, status.last_command)
+               status.trajectory_id, status.last_error, status.last_command,
+               status.refused_trajectory_id)
         wall = time.monotonic()
         if key == self._last_state and wall - self._last_state_wall < 1.0:
             return
@@ -434,6 +435,7 @@ class TrackerNode(Node):
             refused_values=[float(v.trajectory_value) for v in status.refused],
             refused_limits=[float(v.vehicle_limit) for v in status.refused],
             warning_quantities=[v.quantity for v in status.warnings],
+            refused_trajectory_id=int(status.refused_trajectory_id),
         )
         self._state_pub.publish(state)
 

@@ -33,7 +33,7 @@ from ftop_core.mavlink.protocol import (
 from ftop_core.mavlink.schedule import ScheduledTrajectory
 from ftop_core.planning.region import Limits
 from ftop_core.planning.trajectory import LineSegment, Trajectory
-from ftop_core.planning.transition import PrefixedTrajectory
+from ftop_core.planning.transition import PrefixedTrajectory, plan_transition
 
 DT = 0.05
 PARAMETERS = {
@@ -163,9 +163,11 @@ class Run:
 
     def add(self, trajectory, start=None, declared=None, trajectory_id=None):
         declared = declared or Limits(5.0, 2.0)
+        if not isinstance(trajectory, PrefixedTrajectory):
+            trajectory = PrefixedTrajectory(loop=trajectory)
         entry = ScheduledTrajectory.create(
             trajectory_id or len(self.pending_trajectories) + 1,
-            self.now if start is None else start, PrefixedTrajectory(loop=trajectory),
+            self.now if start is None else start, trajectory,
             declared=declared, received_time=self.now)
         self.pending_trajectories.append(entry)
 
@@ -189,7 +191,8 @@ class Run:
             request = step.approach
             approach = plan_approach(request.start, request.start_time, request.reference,
                                      request.limits,
-                                     vertical_speed_max=request.vertical_speed_max)
+                                     vertical_speed_max=request.vertical_speed_max,
+                                     min_duration=request.min_duration)
             self.pending_approaches.append(ApproachOutcome(request.request_id, approach))
         self.vehicle.step(self.now, step.setpoint)
         self.steps.append((self.now, step))
@@ -418,18 +421,41 @@ def test_warn_flies_beyond_the_limits_with_a_warning():
 
 def test_replan_switches_exactly_at_its_start():
     run = tracking_run()
-    old = square_loop()
-    new = square_loop(speed=2.0, side=20.0, altitude=12.0)
+    flown = run.controller._flown  # the trajectory being tracked (entry 1)
     switch = run.now + 1.0
-    run.add(new, start=switch)
+    # a replanned trajectory as the planner makes it: a transition from the flown state at the
+    # switch onto a new loop (real SOCP), starting exactly then
+    new_loop = square_loop(speed=2.0, side=20.0, altitude=12.0)
+    transition = plan_transition(flown.state(switch), new_loop, Limits(5.0, 2.0))
+    run.add(transition.trajectory, start=switch, trajectory_id=2)
     run.for_seconds(2.0)
     before = [(t, s) for t, s in run.setpoints() if t < switch]
     after = [(t, s) for t, s in run.setpoints() if t >= switch]
-    assert before[-1][1].position[2] == pytest.approx(10.0)
-    assert after[0][1].position[2] == pytest.approx(12.0)
     assert after[0][0] == pytest.approx(switch)
-    assert np.allclose(after[0][1].position, new.sample(0.0).position[0])
-    del old
+    assert run.steps[-1][1].status.phase == "tracking"
+    assert run.steps[-1][1].status.trajectory_id == 2
+    # the first setpoint of the new trajectory is its start, which is the old one's state there
+    start = transition.trajectory.sample(0.0)
+    assert np.allclose(after[0][1].position, start.position[0])
+    assert np.allclose(after[0][1].position, flown.state(switch).position, atol=1e-9)
+    assert before[-1][1].position[2] == pytest.approx(10.0)
+
+
+def test_a_trajectory_that_does_not_continue_the_flown_one_is_joined_not_jumped_onto():
+    run = tracking_run()
+    switch = run.now + 1.0
+    # starts 2 m higher than the flown trajectory is at the switch: a jump if switched onto
+    run.add(square_loop(speed=2.0, side=20.0, altitude=12.0), start=switch, trajectory_id=2)
+    step = run.until(lambda s: "does not continue" in s.status.message, 3.0, "joining it")
+    assert step.status.phase == "joining"
+    assert run.now - DT == pytest.approx(switch, abs=DT)
+    run.until(phase_is("tracking"), 60.0, "tracking the new trajectory")
+    setpoints = run.setpoints(since=switch - 1.0)
+    steps = [float(np.linalg.norm(b.position - a.position))
+             for (_, a), (_, b) in zip(setpoints, setpoints[1:], strict=False)]
+    assert max(steps) < 5.0 * 1.001 * DT  # never faster than the approach's v_max: no jump
+    assert run.steps[-1][1].status.trajectory_id == 2
+    assert run.vehicle.position[2] == pytest.approx(12.0, abs=0.05)
 
 
 def test_exit_land_is_confirmed_by_the_mode():

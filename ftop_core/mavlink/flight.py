@@ -218,6 +218,19 @@ class ApproachRequest:
             raise ValueError("no trajectory active at the join time")
         return state
 
+    @property
+    def min_duration(self) -> float:
+        """Shortest approach, s: 1 s, or until the first trajectory of the schedule starts.
+
+        A trajectory received before its start (e.g. one that starts with a transition from a
+        trajectory this vehicle is not flying) is joined at or after its start, never before.
+        """
+        shortest = 1.0
+        if self.schedule is not None and self.schedule.entries:
+            first = min(entry.start_time for entry in self.schedule.entries)
+            shortest = max(shortest, first - self.start_time + 1e-6)
+        return shortest
+
 
 @dataclass(frozen=True)
 class ApproachOutcome:
@@ -275,6 +288,7 @@ class TrackerStatus:
     refused: tuple[LimitViolation, ...] = ()
     warnings: tuple[LimitViolation, ...] = ()
     vehicle_limits: VehicleLimitValues | None = None
+    refused_trajectory_id: int = 0
 
 
 @dataclass(frozen=True)
@@ -314,6 +328,11 @@ class _Startup:
 
 
 _FLYING = ("joining", "tracking", "holding", "refused")
+#: Largest steps in position (m), velocity (m/s) and acceleration (m/s^2) between two
+#: trajectories at a switch that still count as continuous (a planner's transition starts from
+#: the replaced trajectory's state exactly; the tolerance covers the switch time rounded to
+#: nanoseconds and the message's float64 round trip, nothing a vehicle would feel).
+_CONTINUITY = (0.02, 0.02, 0.05)
 
 
 class FlightController:
@@ -337,6 +356,8 @@ class FlightController:
         self._schedule = Schedule()
         self._unjudged: list[ScheduledTrajectory] = []
         self._refused: tuple[LimitViolation, ...] = ()
+        self._refused_id = 0  # the trajectory refused last (0: the last one was accepted)
+        self._continues: dict[tuple[int, int], tuple[bool, str]] = {}  # (flown, next) sequences
         self._warnings: tuple[LimitViolation, ...] = ()
         self._commanding = False  # we sent setpoints to, or armed, this vehicle
         self._session: int | None = None
@@ -463,6 +484,7 @@ class FlightController:
                 flying = self.phase in ("joining", "tracking", "holding")
                 state = self._source_state(now) if flying else None
                 self._refused = tuple(violations)
+                self._refused_id = entry.trajectory_id
                 self._warnings = ()
                 self._schedule = self._schedule.cleared()
                 self._last_error = f"trajectory {entry.trajectory_id} refused: " + "; ".join(
@@ -472,6 +494,7 @@ class FlightController:
                     self._hold_from(now, state, "refused")
                 continue
             self._refused = ()
+            self._refused_id = 0
             self._warnings = tuple(violations)
             self._schedule = self._schedule.with_trajectory(entry)
         self._unjudged = []
@@ -536,7 +559,14 @@ class FlightController:
         """The setpoint state of the current source at time ``t`` (ENU)."""
         if self._tracking:
             entry = self._schedule.active(t)
-            return None if entry is None else entry.state(t)
+            if entry is None:
+                return None
+            flown = self._flown
+            if flown is not None and entry.sequence != flown.sequence and (
+                not self._continuity(flown, entry)[0]
+            ):
+                return flown.state(t)  # until the switch is handled: joined, not jumped onto
+            return entry.state(t)
         if self._approach is not None and t >= self._approach.start_time:
             return self._approach.state(t)
         if self._hold is not None:
@@ -743,12 +773,46 @@ class FlightController:
                 # it arrived after its switch time: join it instead of jumping onto it
                 self._join_from(now, self._flown.state(now))
                 return
+            if self._flown is not None:
+                continues, step = self._continuity(self._flown, entry)
+                if not continues:
+                    # it does not start from the flown state (e.g. planned from a trajectory
+                    # this vehicle never flew): join it from where the setpoint is
+                    previous = self._flown
+                    self._join_from(now, previous.state(now))
+                    self._message = (f"joining trajectory {entry.trajectory_id}: it does not "
+                                     f"continue trajectory {previous.trajectory_id} at its "
+                                     f"start ({step})")
+                    return
             self._flown = entry
             self._schedule = self._schedule.pruned(now)
         self._message = f"tracking trajectory {entry.trajectory_id}"
         if self._warnings:
             self._message += " (beyond the autopilot's limits: " + "; ".join(
                 v.describe() for v in self._warnings) + ")"
+
+    def _continuity(self, flown: ScheduledTrajectory,
+                    entry: ScheduledTrajectory) -> tuple[bool, str]:
+        """Whether ``entry`` starts from ``flown``'s state at its start (p, v, a), and the step.
+
+        A replanned trajectory starts exactly from the state of the trajectory it replaces
+        (the timing contract); one planned from another state is joined, never jumped onto.
+        """
+        key = (flown.sequence, entry.sequence)
+        cached = self._continues.get(key)
+        if cached is not None:
+            return cached
+        before, after = flown.state(entry.start_time), entry.state(entry.start_time)
+        steps = [float(np.linalg.norm(a - b)) for a, b in (
+            (after.position, before.position), (after.velocity, before.velocity),
+            (after.acceleration, before.acceleration))]
+        continues = all(step <= limit for step, limit in zip(steps, _CONTINUITY, strict=True))
+        text = (f"steps {steps[0]:.3f} m, {steps[1]:.3f} m/s, {steps[2]:.3f} m/s^2 at "
+                f"{entry.start_time:.3f} s")
+        if len(self._continues) > 64:
+            self._continues.clear()
+        self._continues[key] = (continues, text)
+        return continues, text
 
     def _ahead_state(self, t: float) -> State | None:
         """The source's state at ``t`` >= now, continued onto the trajectory after an approach."""
@@ -1026,4 +1090,5 @@ class FlightController:
             refused=self._refused,
             warnings=self._warnings,
             vehicle_limits=self._limits,
+            refused_trajectory_id=self._refused_id,
         )

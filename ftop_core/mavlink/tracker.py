@@ -120,6 +120,7 @@ class _ApproachWorker:
                 approach = plan_approach(
                     request.start, request.start_time, request.reference, request.limits,
                     vertical_speed_max=request.vertical_speed_max,
+                    min_duration=request.min_duration,
                 )
                 outcome = ApproachOutcome(request.request_id, approach)
             except Exception as error:  # noqa: BLE001 - reported, never fatal

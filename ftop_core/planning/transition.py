@@ -57,9 +57,11 @@ __all__ = [
     "boundary_points_for_state",
     "plan_transition",
     "replan_transition",
+    "replan_within",
     "rotate_loop",
     "solve_transition_spline",
     "switch_candidates",
+    "widest_limits",
 ]
 
 _CHECK_TOLERANCE = 1e-6  # relative tolerance of the hull constraints on a returned solution
@@ -522,3 +524,49 @@ def replan_transition(
         except TransitionError as error:
             errors.append(f"at {switch:.3f} s: {error}")
     raise TransitionError("; ".join(errors[-2:]))
+
+
+def widest_limits(new: Limits, old: Limits, ceiling: Limits | None = None) -> Limits:
+    """Speed and acceleration limits that admit both (the jerk limit of ``new``).
+
+    With a ``ceiling`` (the vehicle's caps), no limit exceeds the ceiling's.
+    """
+    v_max, a_max = max(new.v_max, old.v_max), max(new.a_max, old.a_max)
+    j_max = new.j_max
+    if ceiling is not None:
+        v_max, a_max = min(v_max, ceiling.v_max), min(a_max, ceiling.a_max)
+        if ceiling.j_max is not None:
+            j_max = ceiling.j_max if j_max is None else min(j_max, ceiling.j_max)
+    return Limits(v_max, a_max, j_max)
+
+
+def replan_within(
+    active: PrefixedTrajectory,
+    earliest: float,
+    loop: Trajectory,
+    limits: Limits,
+    *,
+    active_limits: Limits | None = None,
+    ceiling: Limits | None = None,
+    count: int = 6,
+    **options: float,
+) -> tuple[float, Transition]:
+    """:func:`replan_transition` within ``limits``, else within the wider active limits.
+
+    The state at the switch was planned with ``active_limits``; when they were higher (the
+    limits were lowered), the transition may use them to slow down: the larger of the two,
+    never above ``ceiling`` (the vehicle's caps, when known), so that a transition never asks
+    more of the vehicle than it allows.
+
+    Raises:
+        TransitionError: no feasible transition within either.
+    """
+    try:
+        return replan_transition(active, earliest, loop, limits, count=count, **options)
+    except TransitionError:
+        if active_limits is None:
+            raise
+        wider = widest_limits(limits, active_limits, ceiling)
+        if wider == limits:
+            raise
+        return replan_transition(active, earliest, loop, wider, count=count, **options)

@@ -38,7 +38,8 @@ string message
 uint64 request_id
 
 # Where that request came from: "pois", "problem_file", "parameters", "replan",
-# "vehicle_limits" or "start-up".
+# "vehicle_limits", "tracker" (the tracker refused the published trajectory: replanned once
+# within the limits its state names) or "start-up".
 string source
 
 # For source "pois": header.stamp of the PoiArray (lets a client match a rejection to its
@@ -85,3 +86,13 @@ float64 cruise_speed
 float64 slowest_link_speed
 bool slower_cruise
 string slower_cruise_reason
+
+# Where the published trajectory's transition starts (the planner follows the tracker's
+# `state`: a transition starts only from a trajectory the vehicle is flying). transition_from_id
+# is the id of the trajectory the transition leaves (0: no transition: the first trajectory, or
+# one the tracker joins by its own approach from the vehicle's measured state because no
+# trajectory is being flown); transition_source says which and why, e.g. "trajectory 3
+# (tracked)", "trajectory 3 (published; no tracker state)", "none: trajectory 3 is not being
+# flown (tracker phase refused)".
+uint64 transition_from_id
+string transition_source

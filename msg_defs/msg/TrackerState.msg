@@ -54,3 +54,8 @@ string[] refused_quantities
 float64[] refused_values
 float64[] refused_limits
 string[] warning_quantities
+
+# Id of the trajectory refused last (for its limits, see refused_*); 0 once a later trajectory
+# was accepted. A planner that follows this state (planner_node) never starts a transition from
+# a refused trajectory, and replans once within the refused_limits.
+uint64 refused_trajectory_id
