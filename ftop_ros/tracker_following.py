@@ -91,13 +91,13 @@ def transition_source(
     if tracker is None:
         return TransitionSource(published, f"trajectory {published} (published; no tracker "
                                 "state)")
+    if tracker.refused_trajectory_id == published:
+        return TransitionSource(0, f"none: trajectory {published} was refused by the tracker")
     age = now - tracker.received
     if age > state_timeout:
         return TransitionSource(0, f"none: the tracker's state is {age:.1f} s old (more than "
                                 f"{state_timeout:g} s): trajectory {published} is not known to "
                                 "be flown")
-    if tracker.refused_trajectory_id == published:
-        return TransitionSource(0, f"none: trajectory {published} was refused by the tracker")
     if tracker.phase == "tracking":
         if tracker.trajectory_id == published:
             return TransitionSource(published, f"trajectory {published} (tracked)")

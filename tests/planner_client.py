@@ -47,7 +47,7 @@ class Client:
 
     def __init__(self, context, namespace: str | None = None, sim_time_start: float | None = None):
         import rclpy
-        from ftop_msgs.msg import PlannerStatus, PoiArray, VehicleLimits
+        from ftop_msgs.msg import PlannerStatus, PoiArray, TrackerState, VehicleLimits
         from ftop_msgs.msg import Trajectory as TrajectoryMsg
         from nav_msgs.msg import Path as PathMsg
         from rcl_interfaces.srv import (
@@ -82,6 +82,10 @@ class Client:
         self.node.create_subscription(MarkerArray, "markers", self.markers.append, latched)
         self.pois = self.node.create_publisher(PoiArray, "pois", 10)
         self.limits = self.node.create_publisher(VehicleLimits, "vehicle_limits", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # a tracker's state, latched as tracker_node publishes it
+        self.tracker_state = self.node.create_publisher(TrackerState, "state", QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.replan = self.node.create_client(Trigger, "replan")
