@@ -21,11 +21,18 @@ def ftop(*args, cwd=None):
     return subprocess.run([FTOP, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
+PROGRESS_LINE = re.compile(r"^ftop \w+: .*\s\d+ % \(\d+ s\)$")
+
+
 def assert_one_error_line(result, command, *fragments):
-    """The README's promise: exit status 2 and one line ``ftop <command>: error: ...``."""
+    """The README's promise: exit status 2 and one line ``ftop <command>: error: ...``.
+
+    Progress lines (``ftop plan: FILE: regions  40 % (3 s)``: a plan longer than 2 s shows its
+    stage, e.g. on a loaded machine) are not error lines and are left out.
+    """
     assert result.returncode == 2, (result.returncode, result.stderr)
     assert result.stdout == ""
-    lines = result.stderr.splitlines()
+    lines = [line for line in result.stderr.splitlines() if not PROGRESS_LINE.match(line)]
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith(f"ftop {command}: error: "), lines[0]
     for fragment in fragments:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from ftop_core.errors import PlanningError
@@ -87,6 +87,11 @@ def ceiling_of(vehicle: VehicleLimitValues) -> Limits:
        own=st.tuples(st.floats(4.0, 20.0), st.floats(2.0, 20.0),
                      st.one_of(st.just(0.0), st.floats(3.0, 50.0))),
        first=layouts(), second=layouts(), switch_fraction=st.floats(0.0, 1.0))
+@example(  # a POI at y = 1.6e-150 m: pieces whose exact maxima once overflowed np.roots
+    vehicle=VehicleLimitValues("ardupilot", 3.0, 2.0, math.radians(15.0), 2.0), lowered=None,
+    own=(4.0, 2.0, 0.0), first=[(-20.0, 0.0, 5.0), (20.0, 0.0, 5.0)],
+    second=[(-15.0, 0.0, 4.0), (0.0, 1.5738597381729462e-150, 3.0)], switch_fraction=0.0,
+)
 def test_a_plan_within_the_vehicles_limits_is_never_refused_by_the_tracker(
     vehicle, lowered, own, first, second, switch_fraction
 ):

@@ -198,23 +198,27 @@ class TrajectoryUsage:
 
 
 def _max_norm_quadratic(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, length: float) -> float:
-    """Maximum over s in [0, length] of |c0 + c1 s + c2 s^2| (2-vectors), exactly."""
-    candidates = [0.0, length]
-    # d/ds |f|^2 = 2 f . f' : a cubic in s.
-    cubic = np.array(
-        [
-            2.0 * c2 @ c2,
-            3.0 * c1 @ c2,
-            c1 @ c1 + 2.0 * c0 @ c2,
-            c0 @ c1,
-        ]
-    )
-    if np.any(np.abs(cubic) > 0):
-        for root in np.roots(np.trim_zeros(cubic, "f")):
-            if abs(root.imag) <= 1e-9 * max(1.0, abs(root.real)) and 0 < root.real < length:
-                candidates.append(float(root.real))
-    s = np.array(candidates)
-    values = c0[None, :] + c1[None, :] * s[:, None] + c2[None, :] * s[:, None] ** 2
+    """Maximum over s in [0, length] of |c0 + c1 s + c2 s^2| (2-vectors), exactly.
+
+    The maximum is at an end or where d/ds |f|^2 = 2 f . f' (a cubic in s) vanishes. The cubic
+    is solved in u = s / length on [0, 1] with its coefficients scaled to at most 1, and
+    coefficients below 1e-12 of the largest dropped (a negligible leading one only moves a root
+    far outside [0, 1]), so that extreme but valid pieces give finite roots.
+    """
+    candidates = [0.0, 1.0]
+    b1, b2 = c1 * length, c2 * length**2  # f(u) = c0 + b1 u + b2 u^2
+    cubic = np.array([2.0 * b2 @ b2, 3.0 * b1 @ b2, b1 @ b1 + 2.0 * c0 @ b2, c0 @ b1])
+    largest = float(np.abs(cubic).max()) if np.all(np.isfinite(cubic)) else 0.0
+    if largest > 0:
+        cubic = cubic / largest
+        cubic[np.abs(cubic) < 1e-12] = 0.0
+        trimmed = np.trim_zeros(cubic, "f")
+        if trimmed.size > 1:
+            for root in np.roots(trimmed):
+                if abs(root.imag) <= 1e-9 * max(1.0, abs(root.real)) and 0 < root.real < 1:
+                    candidates.append(float(root.real))
+    u = np.array(candidates)
+    values = c0[None, :] + b1[None, :] * u[:, None] + b2[None, :] * u[:, None] ** 2
     return float(np.linalg.norm(values, axis=1).max())
 
 
