@@ -31,8 +31,8 @@ from .spatial import ball_pairs
 from .trajectory import LineSegment, Trajectory
 from .uncertainty import Moebius, predict_update_power
 
-__all__ = ["INSIDE_TOLERANCE", "RegionIntervals", "region_intervals", "worst_phase_bound",
-           "observed_pattern"]
+__all__ = ["INSIDE_TOLERANCE", "RegionIntervals", "merge_intervals", "observed_pattern",
+           "pass_intervals", "region_intervals", "worst_phase_bound"]
 
 # A position is inside a disc when its x-y distance is <= r (1 + INSIDE_TOLERANCE): the planned
 # in-region splines touch the circle exactly at entry and exit.
@@ -244,6 +244,37 @@ def region_intervals(
     t_in = np.concatenate([f[1] for f in found])
     t_out = np.concatenate([f[2] for f in found])
     return _merge(poi, t_in, t_out, len(radii), trajectory.period)
+
+
+def pass_intervals(
+    trajectory: Trajectory, centres_xy: np.ndarray, radii: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(poi index, t_in, t_out) of every pass of ``trajectory``'s segments through each disc.
+
+    As :func:`region_intervals`, but not merged and not wrapped at the period: the passes of
+    a stretch of flight that is not a loop on its own (a flight to or from a base), to be
+    merged with others by :func:`merge_intervals`. Times are those of the segments.
+    """
+    centres = np.asarray(centres_xy, float)[:, :2]
+    radii = np.asarray(radii, float)
+    reach = radii * (1.0 + INSIDE_TOLERANCE)
+    r_max = float(radii.max())
+    lines = [s for s in trajectory.segments if isinstance(s, LineSegment)]
+    found = [_line_intervals(lines, centres, reach, r_max),
+             _spline_intervals(trajectory, centres, reach, r_max)]
+    return (np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found]),
+            np.concatenate([f[2] for f in found]))
+
+
+def merge_intervals(poi: np.ndarray, t_in: np.ndarray, t_out: np.ndarray, count: int,
+                    period: float) -> RegionIntervals:
+    """Per POI, the disjoint sorted intervals of passes over a periodic flight of ``period`` s.
+
+    Overlapping and touching passes are joined, and so are a pass ending at ``period`` and one
+    starting at 0 (one interval across the period's end).
+    """
+    return _merge(np.asarray(poi, np.intp), np.asarray(t_in, float), np.asarray(t_out, float),
+                  count, period)
 
 
 def observed_pattern(

@@ -78,6 +78,7 @@ from .region import (
     stopping,
     transplant,
 )
+from .sorties import plan_sorties
 from .tour import TourGeometry, tour_geometry, visit_order
 from .trajectory import LineSegment, SplineSegment, Trajectory
 
@@ -915,7 +916,13 @@ def plan(
     if best is None:
         assert failure is not None
         raise failure
+    sorties = None
+    if problem.endurance is not None:
+        report("sorties", 0.0)
+        limits = Limits(problem.vehicle.v_max, problem.vehicle.a_max, problem.vehicle.j_max)
+        sorties = plan_sorties(problem, best.trajectory, best.peak_variance, limits)
+        report("sorties", 1.0)
     stats = dict(best.stats)
     stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
                  cruise_candidates=tried)
-    return replace(best, stats=stats)
+    return replace(best, stats=stats, sorties=sorties)

@@ -16,6 +16,13 @@ names every POI whose region forced its links in and out below the speed the pla
 
 ``trajectory`` is :meth:`.trajectory.Trajectory.to_dict`; times are seconds from the
 loop start, positions metres ENU.
+
+With an endurance in the problem (sorties from a base), plan.json also has ``mission``
+(:meth:`.sorties.SortiePlan.to_dict`): the base and its hover point, ``passes`` of the loop per
+sortie, ``rejoin_loop_time`` / ``leave_loop_time``, the flights ``from_base`` / ``to_base``
+(bspline segments from 0), ``turnaround``, ``cycle_period``, a ``schedule`` of the four phases,
+per POI ``cycle_peak_variance``, ``max_variance`` (the exact bound over the whole cycle) and
+``continuous_max_variance`` (the loop's, as the top-level ``max_variance``).
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import numpy as np
 
 from ..errors import PlanFormatError
 from ..fileio import read_text, write_text_atomic
+from .sorties import SortiePlan, sortie_plan_from_dict
 from .trajectory import Trajectory, TrajectoryFormatError
 
 __all__ = ["Plan", "PLAN_FORMAT_VERSION", "Slowdown", "plan_to_dict", "plan_from_dict",
@@ -67,6 +75,9 @@ class Plan:
         cruise_speed: fastest link speed flown, m/s (None: not recorded, e.g. baselines).
         link_speeds: speed of each link in visit order (link k leaves ``order[k]``), m/s.
         slowdowns: POIs whose regions forced slower links (see :class:`Slowdown`).
+        sorties: the mission cycle when the problem has an endurance (flights to and from a
+            base, battery swaps; its exact bound over the cycle), else None. ``max_variance``
+            and ``peak_variance`` stay the continuous loop's.
     """
 
     method: str
@@ -85,6 +96,7 @@ class Plan:
     cruise_speed: float | None = None
     link_speeds: tuple[float, ...] = ()
     slowdowns: tuple[Slowdown, ...] = ()
+    sorties: SortiePlan | None = None
 
     @property
     def cruise_note(self) -> str:
@@ -155,6 +167,8 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
         "slowdowns": [{"poi": s.poi_id, "speed": float(s.speed), "reason": s.reason}
                       for s in plan.slowdowns],
         "stats": _json_value(dict(plan.stats)),
+        **({"mission": _json_value(plan.sorties.to_dict())} if plan.sorties is not None
+           else {}),
     }
 
 
@@ -194,6 +208,8 @@ def plan_from_dict(data: Any) -> Plan:
             link_speeds=tuple(float(x) for x in data.get("link_speeds", ())),
             slowdowns=tuple(Slowdown(str(s["poi"]), float(s["speed"]), str(s["reason"]))
                             for s in data.get("slowdowns", ())),
+            sorties=(None if data.get("mission") is None
+                     else sortie_plan_from_dict(data["mission"])),
         )
     except TrajectoryFormatError as error:
         raise PlanFormatError(str(error)) from error

@@ -12,6 +12,12 @@ YAML format (keys are a contract; unknown keys are rejected)::
       - {id: p0, position: [12.0, 40.0, 20.0], radius: 10.0, process_noise: 0.53,
          measurement_noise: 40.0}
 
+Endurance (optional, :class:`Endurance`: sorties of a battery each, see
+:mod:`ftop_core.planning.sorties`): ``vehicle.endurance_s`` (usable flight time on a full
+battery, s), ``vehicle.reserve`` (fraction of it kept for the unexpected, default 0.2) and a
+top-level ``base: {position: [x, y, z], turnaround_s: 120}`` (the pad, and the time from arriving
+above it to leaving it again: descent, landing, battery swap or charge, take-off, climb).
+
 Loading validates everything before returning; on any error a :class:`ProblemError` names the
 field (and the POI) and nothing is returned half-loaded. Files are read by
 :func:`ftop_core.yamlio.read_yaml_file` (bounded size, depth, alias expansion and time; YAML 1.2
@@ -37,6 +43,8 @@ from ..yamlio import YamlLimits, read_yaml_file, reads_back_as_string, short_rep
 from .spatial import ball_pairs
 
 __all__ = [
+    "DEFAULT_RESERVE",
+    "Endurance",
     "ProblemError",
     "Poi",
     "Vehicle",
@@ -52,8 +60,12 @@ __all__ = [
 ]
 
 TOP_KEYS = ("sampling", "vehicle", "pois")
+OPTIONAL_TOP_KEYS = ("base",)
 SAMPLING_KEYS = ("rate_hz",)
-VEHICLE_KEYS = ("v_max", "a_max", "altitude", "j_max")
+VEHICLE_KEYS = ("v_max", "a_max", "altitude", "j_max", "endurance_s", "reserve")
+BASE_KEYS = ("position", "turnaround_s")
+#: Fraction of the endurance kept for the unexpected when the problem gives none.
+DEFAULT_RESERVE = 0.2
 VEHICLE_REQUIRED = ("v_max", "a_max", "altitude")
 POI_KEYS = ("id", "position", "radius", "process_noise", "measurement_noise")
 
@@ -104,6 +116,12 @@ RANGES: dict[str, Range] = {
                       "origin"),
     "poi_count": Range(2, 100_000, "POIs", "planning time and memory grow linearly (about "
                        "5 ms and 0.3 MB per POI): split larger areas between vehicles"),
+    "endurance_s": Range(10.0, 1e6, "s", "a multirotor battery lasts minutes, a tethered or "
+                         "solar vehicle days; below 10 s no sortie leaves the base"),
+    "reserve": Range(0.0, 0.9, "", "the fraction of the endurance never planned; 0.9 leaves "
+                     "a tenth of the battery for flying"),
+    "turnaround_s": Range(0.0, 1e5, "s", "landing, a battery swap or a charge and take-off "
+                          "take seconds to hours"),
 }
 
 
@@ -141,12 +159,41 @@ class Vehicle:
 
 
 @dataclass(frozen=True)
+class Endurance:
+    """One battery's flight, and the base where batteries are swapped (SI units, ENU).
+
+    Attributes:
+        endurance_s: usable flight time on a full battery, s (from leaving the base's hover
+            point at the flight altitude to being back there; the reserve covers landing,
+            take-off and the unexpected).
+        reserve: fraction of ``endurance_s`` never planned (0 <= reserve < 1).
+        base: (x, y, z) of the pad, metres ENU.
+        turnaround_s: from arriving above the base at the flight altitude to leaving it again
+            with a fresh battery (descent, landing, swap or charge, take-off, climb), s.
+    """
+
+    endurance_s: float
+    reserve: float
+    base: tuple[float, float, float]
+    turnaround_s: float
+
+    @property
+    def usable_s(self) -> float:
+        """Flight time a sortie may plan, s: ``endurance_s (1 - reserve)``."""
+        return self.endurance_s * (1.0 - self.reserve)
+
+
+@dataclass(frozen=True)
 class Problem:
-    """POIs, vehicle limits and sampling rate f_s (Hz) of one monitoring mission."""
+    """POIs, vehicle limits and sampling rate f_s (Hz) of one monitoring mission.
+
+    ``endurance``: sorties of one battery each from a base (None: one continuous loop).
+    """
 
     pois: tuple[Poi, ...]
     vehicle: Vehicle
     sampling_rate: float
+    endurance: Endurance | None = None
 
     @property
     def ids(self) -> list[str]:
@@ -260,6 +307,8 @@ def check_problem(problem: Problem) -> None:
         _in_range(_finite(getattr(vehicle, name), f"vehicle.{name}"), name, f"vehicle.{name}")
     if vehicle.j_max is not None:
         _in_range(_finite(vehicle.j_max, "vehicle.j_max"), "j_max", "vehicle.j_max")
+    if problem.endurance is not None:
+        _check_endurance(problem.endurance)
     seen: dict[str, int] = {}
     for index, poi in enumerate(problem.pois):
         where = f"pois[{index}] (id {short_repr(poi.id)})"
@@ -284,6 +333,53 @@ def check_problem(problem: Problem) -> None:
         _in_range(v * rate / w, "noise_ratio",
                   f"{where}: measurement_noise * rate_hz / process_noise")
     _check_overlaps(problem.pois)
+
+
+def _check_endurance(endurance: Endurance) -> None:
+    _in_range(_finite(endurance.endurance_s, "vehicle.endurance_s"), "endurance_s",
+              "vehicle.endurance_s")
+    _in_range(_finite(endurance.reserve, "vehicle.reserve"), "reserve", "vehicle.reserve")
+    if len(endurance.base) != 3:
+        raise ProblemError("base.position: expected [x, y, z] in metres")
+    for k, coordinate in enumerate(endurance.base):
+        where = f"base.position[{k}]"
+        _in_range(_finite(coordinate, where),
+                  "horizontal_position" if k < 2 else "vertical_position", where)
+    _in_range(_finite(endurance.turnaround_s, "base.turnaround_s"), "turnaround_s",
+              "base.turnaround_s")
+
+
+def _endurance(vehicle: Mapping[str, Any], base_raw: Any) -> Endurance | None:
+    """The sortie settings of a problem file: both ``vehicle.endurance_s`` and ``base``, or none."""
+    has_endurance = "endurance_s" in vehicle
+    if base_raw is None and not has_endurance:
+        if "reserve" in vehicle:
+            raise ProblemError("vehicle.reserve: only with vehicle.endurance_s (and a base)")
+        return None
+    if base_raw is None:
+        raise ProblemError("vehicle.endurance_s: sorties need a base: add base: {position: "
+                           "[x, y, z], turnaround_s: ...}")
+    base = _mapping(base_raw, "base")
+    _check_keys(base, BASE_KEYS, "base")
+    if not has_endurance:
+        raise ProblemError("base: a base is only used with vehicle.endurance_s (the usable "
+                           "flight time on a full battery, s)")
+    for key in BASE_KEYS:
+        if key not in base:
+            raise ProblemError(f"base: missing key '{key}'")
+    position = base["position"]
+    if (not isinstance(position, Sequence) or isinstance(position, (str, bytes))
+            or len(position) != 3):
+        raise ProblemError(f"base.position: expected [x, y, z] in metres, got "
+                           f"{short_repr(position)}")
+    xyz = tuple(_number(c, f"base.position[{k}]") for k, c in enumerate(position))
+    reserve = vehicle.get("reserve", DEFAULT_RESERVE)
+    return Endurance(
+        endurance_s=_number(vehicle["endurance_s"], "vehicle.endurance_s", positive=True),
+        reserve=_number(reserve, "vehicle.reserve"),
+        base=(xyz[0], xyz[1], xyz[2]),
+        turnaround_s=_number(base["turnaround_s"], "base.turnaround_s"),
+    )
 
 
 def _finite(value: Any, where: str) -> float:
@@ -371,7 +467,7 @@ def _check_overlaps(pois: Sequence[Poi]) -> None:
 def problem_from_dict(data: Any) -> Problem:
     """Build and validate a :class:`Problem` from the YAML structure (see module docstring)."""
     root = _mapping(data, "problem")
-    _check_keys(root, TOP_KEYS, "problem")
+    _check_keys(root, TOP_KEYS + OPTIONAL_TOP_KEYS, "problem")
     for key in TOP_KEYS:
         if key not in root:
             raise ProblemError(f"problem: missing section '{key}'")
@@ -402,7 +498,8 @@ def problem_from_dict(data: Any) -> Problem:
         raise ProblemError(f"pois: {len(pois_raw)} POIs is outside the accepted range "
                            f"{RANGES['poi_count'].describe()} ({RANGES['poi_count'].why})")
     pois = tuple(_poi(raw, index) for index, raw in enumerate(pois_raw))
-    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate)
+    endurance = _endurance(vehicle_raw, root.get("base"))
+    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate, endurance=endurance)
     check_problem(problem)
     return problem
 
@@ -416,9 +513,16 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
     }
     if problem.vehicle.j_max is not None:
         vehicle["j_max"] = problem.vehicle.j_max
+    extra: dict[str, Any] = {}
+    if problem.endurance is not None:
+        vehicle["endurance_s"] = problem.endurance.endurance_s
+        vehicle["reserve"] = problem.endurance.reserve
+        extra["base"] = {"position": list(problem.endurance.base),
+                         "turnaround_s": problem.endurance.turnaround_s}
     return {
         "sampling": {"rate_hz": problem.sampling_rate},
         "vehicle": vehicle,
+        **extra,
         "pois": [
             {
                 "id": p.id,
@@ -458,13 +562,15 @@ def dump_problem_yaml(problem: Problem, header: str | None = None) -> str:
         lines.extend(f"# {line}" if line else "#" for line in header.splitlines())
     lines.append(f"sampling: {_flow(data['sampling'])}")
     lines.append(f"vehicle: {_flow(data['vehicle'])}")
+    if "base" in data:
+        lines.append(f"base: {_flow(data['base'])}")
     lines.append("pois:")
     lines.extend(f"  - {_flow(poi)}" for poi in data["pois"])
     return "\n".join(lines) + "\n"
 
 
 # "pois[3] (id 'p3').position[1]: ..." -> ("pois", 3, "position", 1): where a message points
-_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|pois)(?:\[(?P<index>\d+)\])?"
+_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|base|pois)(?:\[(?P<index>\d+)\])?"
                     r"(?: \(id .*?\))?(?P<rest>(?:\.\w+(?:\[\d+\])?)*): ")
 _UNKNOWN_KEY = re.compile(r"unknown key '((?:[^'\\]|\\.)*)'")
 

@@ -61,6 +61,8 @@ __all__ = [
     "rotate_loop",
     "solve_transition_spline",
     "switch_candidates",
+    "transfer_spline",
+    "travel_estimate",
     "widest_limits",
 ]
 
@@ -570,3 +572,47 @@ def replan_within(
         if wider == limits:
             raise
         return replan_transition(active, earliest, loop, wider, count=count, **options)
+
+
+def travel_estimate(start: State, target: State, limits: Limits) -> float:
+    """Travel-time estimate (s) from one state to another: cruise at v_max, turn at a_max."""
+    return _estimate(start, target, limits)
+
+
+def transfer_spline(
+    start: State,
+    target: State,
+    limits: Limits,
+    *,
+    min_duration: float = 1.0,
+    growth: float = 1.15,
+    max_solves: int = 24,
+    knot_spacing: float = 0.2,
+) -> SplineSegment:
+    """Shortest feasible minimum-jerk spline from one state to a fixed one (scan of durations).
+
+    Durations from ``max(min_duration, 1.05 x`` the physical lower bound``)`` upward by
+    ``growth``; the first feasible one (within ``limits``, hull constraints: the whole curve)
+    is returned as a segment starting at 0. A flight to or from a base: the target does not
+    move (unlike :func:`plan_transition`'s loop).
+
+    Raises:
+        TransitionError: no duration of the scan is feasible.
+    """
+    if not growth > 1.0:
+        raise ValueError("growth must be > 1")
+    duration = max(min_duration, 1.05 * _lower_bound(start, target, limits))
+    reason = "no duration tried"
+    for _ in range(max_solves):
+        spline = solve_transition_spline(start, target, duration, limits,
+                                         knot_spacing=knot_spacing, max_intervals=200)
+        if spline.control_points is not None:
+            return SplineSegment(0.0, duration, spline.knot_spacing, spline.control_points)
+        reason = spline.reason
+        if spline.end_states_infeasible:
+            break
+        duration *= growth
+    raise TransitionError(
+        f"no feasible flight of {float(np.linalg.norm(target.position - start.position)):.1f} m "
+        f"within v_max={limits.v_max:g} m/s, a_max={limits.a_max:g} m/s^2 (last: {reason})"
+    )
