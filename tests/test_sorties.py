@@ -204,3 +204,27 @@ def test_a_larger_battery_never_plans_a_worse_cycle():
         bounds.append(result.sorties.max_variance)
         assert result.sorties.max_variance >= result.max_variance
     assert all(b <= a * (1 + 1e-9) for a, b in zip(bounds, bounds[1:], strict=False)), bounds
+
+
+def test_a_simulated_mission_keeps_its_battery_reserve_and_its_cycle_bound():
+    from ftop_core.simulation.simulate import shortfalls, simulate_plan
+
+    discs = [(0.0, 0.0, 0.6), (18.0, 4.0, 0.3)]
+    endurance = Endurance(endurance_s=90.0, reserve=0.25, base=(-10.0, -6.0, 0.0),
+                          turnaround_s=15.0)
+    prob = problem(endurance, discs)
+    result = plan(prob, PlanOptions(workers=1))
+    sorties = result.sorties
+    flight = simulate_plan(prob, result, duration=3.2 * sorties.cycle_period, dt=0.004)
+    metrics = flight.metrics
+    battery = metrics["battery"]
+    assert battery["swaps"] == 3 and len(battery["charge_at_base"]) == 3
+    # the sortie plans usable = 75 % of the charge; the vehicle lands with at least the reserve
+    assert battery["reserve_kept"] and battery["min_charge_at_base"] >= 0.25
+    # ... and uses about the planned share (hover power; manoeuvres cost a little more)
+    planned_use = sorties.sortie_time / endurance.endurance_s
+    assert 1 - battery["min_charge_at_base"] == pytest.approx(planned_use, abs=0.05)
+    assert metrics["planned_max_variance"] == sorties.max_variance
+    assert metrics["max_variance_last_loop"] <= sorties.max_variance * (1 + 1e-6)
+    assert metrics["coverage"] == 1.0 and shortfalls(metrics) == []
+    assert metrics["loop_time"] == pytest.approx(sorties.cycle_period, rel=0.01)

@@ -33,6 +33,7 @@ from ..evaluation.scenario import PAPER_VEHICLE, paper_scenario
 from ..fileio import OutputFiles, write_text_atomic
 from ..planning.planfile import Plan, save_plan
 from ..planning.problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
+from ..planning.sorties import sortie_summary
 from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
 from .interrupt import EXIT_INTERRUPTED, CtrlC, install, outputs_committed
 
@@ -237,6 +238,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             f"loop {result.loop_time:g} s, worst bound {result.max_variance:.6g}, "
             f"{result.cruise_note}"
         )
+        if result.sorties is not None:
+            message += f"; {sortie_summary(result.sorties)}"
         if "planning_time_s" in result.stats:
             message += f", planned in {result.stats['planning_time_s']:.2f} s"
         if samples_path is not None:

@@ -28,6 +28,16 @@ two complete loops, as ``coverage`` counts them), ``pois_over_bound`` (ids whose
 variance in the last loop is above their planned peak), ``min_radius`` and ``min_radius_poi``
 (the smallest disc, against which ``max_xy_error`` is judged); :func:`shortfalls` says it in
 words.
+
+Sorties (a plan with ``sorties``, from a problem with an endurance): the flight follows the
+whole mission cycle (:meth:`ftop_core.planning.sorties.SortiePlan.cycle_trajectory`: from the
+hover point above the base onto the loop, the passes, back, and the turnaround, flown as a
+hover above the base with the sensor off); "loops" are then cycles, the planned bound is the
+cycle's, and the vehicle has a **battery**: its charge (1 = full) drains at the ideal induced
+power of its motors, ``sum_i f_i^1.5`` (momentum theory), scaled so that hovering empties it in
+``endurance_s``; it is swapped for a full one during each turnaround (on the ground: no
+drain). ``battery`` in the metrics: the charge at every arrival above the base
+(``charge_at_base``), its minimum, the reserve and whether it was kept, and the swaps.
 """
 
 from __future__ import annotations
@@ -52,6 +62,7 @@ from ..evaluation.monitoring import (
 from ..fileio import write_text_atomic
 from ..planning.planfile import Plan
 from ..planning.problem import Problem
+from ..planning.trajectory import Trajectory
 from .quadrotor import (
     BASELINE_GAINS,
     FTOP_GAINS,
@@ -66,6 +77,7 @@ __all__ = [
     "FlightResult",
     "simulate_batch",
     "simulate_plan",
+    "flown_trajectory",
     "gains_for",
     "save_flight",
     "plot_flight",
@@ -128,11 +140,18 @@ class FlightResult:
     variance: np.ndarray
 
 
-def _reference(plans: Sequence[Plan], times: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Planned position/velocity/acceleration/jerk of each plan at ``times``: 4 x (B, C, 3)."""
+def flown_trajectory(plan: Plan) -> Trajectory:
+    """What a flight of the plan follows: its loop, or its whole mission cycle (sorties)."""
+    if plan.sorties is None:
+        return plan.trajectory
+    return plan.sorties.cycle_trajectory(plan.trajectory)
+
+
+def _reference(plans: Sequence[Trajectory], times: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Planned position/velocity/acceleration/jerk of each trajectory at ``times``."""
     out = [np.empty((len(plans), times.size, 3)) for _ in range(4)]
     for index, plan in enumerate(plans):
-        s = plan.trajectory.sample(times)
+        s = plan.sample(times)
         out[0][index], out[1][index] = s.position, s.velocity
         out[2][index], out[3][index] = s.acceleration, s.jerk
     return tuple(out)
@@ -198,7 +217,7 @@ def simulate_batch(
     durations = np.array([float(s.duration) for s in specs])
     if np.any(~np.isfinite(durations)) or np.any(durations <= 0):
         raise ValueError("every flight duration must be > 0 s")
-    plans = [s.plan for s in specs]
+    plans = [flown_trajectory(s.plan) for s in specs]
     total_steps = np.rint(durations / dt).astype(np.int64)
     n_steps = int(total_steps.max())
     record_every = max(1, int(round(record_interval / dt)))
@@ -219,8 +238,11 @@ def simulate_batch(
     sample_pos = [np.full((s.size, 3), np.nan) for s in sample_steps]
     records = np.full((count, n_records, 3), np.nan)
 
-    low = np.array([s.problem.centres_xy.min(axis=0) for s in specs]) - divergence_error
-    high = np.array([s.problem.centres_xy.max(axis=0) for s in specs]) + divergence_error
+    area = [s.problem.centres_xy if s.plan.sorties is None else
+            np.vstack([s.problem.centres_xy, s.plan.sorties.hover[None, :2]]) for s in specs]
+    low = np.array([a.min(axis=0) for a in area]) - divergence_error
+    high = np.array([a.max(axis=0) for a in area]) + divergence_error
+    battery = _Battery(specs, params)
 
     ref0 = _reference(plans, np.zeros(1))
     quad = QuadrotorBatch.at_reference(
@@ -299,6 +321,7 @@ def simulate_batch(
                 quad.step(dt, rp, ref[1][:, local], ref[2][:, local], ref[3][:, local])
                 if step % 5000 == 4999:
                     quad.reorthonormalise()
+                battery.step(active, step, dt, quad.last_motor_forces)
         if progress is not None:
             progress(min(float(chunk_steps[-1] + 1) * dt, float(durations.max())))
     if active.size:
@@ -312,29 +335,88 @@ def simulate_batch(
             spec, dt, record_times, records[b], sample_steps[b] * dt, sample_pos[b],
             float(max_error[b]), float(diverged_at[b]), int(saturated[b]),
             int(max(steps_flown[b], 1)), wall / count, perfect_tracking,
+            battery.metrics(b),
         ))
     return results
+
+
+class _Battery:
+    """State of charge of the flights with sorties (1 = full; see the module docstring)."""
+
+    def __init__(self, specs: Sequence[FlightSpec], params: QuadrotorParams) -> None:
+        count = len(specs)
+        self.charge = np.ones(count)
+        self.enabled = np.array([s.plan.sorties is not None for s in specs])
+        cycles = [s.plan.sorties for s in specs]
+        self.cycle = np.array([c.cycle_period if c else np.inf for c in cycles])
+        self.landing = np.array([c.turnaround_start if c else np.inf for c in cycles])
+        self.endurance = np.array([c.endurance.endurance_s if c else 1.0 for c in cycles])
+        self.reserve = np.array([c.endurance.reserve if c else 0.0 for c in cycles])
+        self.hover_power = 4.0 * (params.mass * params.gravity / 4.0) ** 1.5
+        self.at_base: list[list[float]] = [[] for _ in range(count)]
+        self.swaps = np.zeros(count, dtype=np.int64)
+        self._phase = np.zeros(count)  # cycle time at the previous step
+
+    def step(self, active: np.ndarray, step: int, dt: float, forces: np.ndarray) -> None:
+        """Drain the active flights over one step (``forces``: (len(active), 4) N)."""
+        if not np.any(self.enabled[active]):
+            return
+        flights = active[self.enabled[active]]
+        rows = np.flatnonzero(self.enabled[active])
+        now = (step + 1) * dt
+        phase = np.mod(now, self.cycle[flights])
+        previous = self._phase[flights]
+        landed = (previous < self.landing[flights]) & (phase >= self.landing[flights])
+        swapped = phase < previous  # a new cycle: the turnaround ended with a fresh battery
+        airborne = phase < self.landing[flights]
+        power = np.sum(np.maximum(forces[rows], 0.0) ** 1.5, axis=1) / self.hover_power
+        self.charge[flights] -= np.where(airborne & ~swapped, dt * power
+                                         / self.endurance[flights], 0.0)
+        for flight in flights[landed]:
+            self.at_base[flight].append(float(self.charge[flight]))
+        self.charge[flights[swapped]] = 1.0
+        self.swaps[flights[swapped]] += 1
+        self._phase[flights] = phase
+
+    def metrics(self, flight: int) -> dict[str, Any] | None:
+        """flight.json's ``battery`` of one flight (None without sorties)."""
+        if not self.enabled[flight]:
+            return None
+        charges = self.at_base[flight]
+        lowest = min(charges) if charges else None
+        return {"charge_at_base": charges, "min_charge_at_base": lowest,
+                "reserve": float(self.reserve[flight]),
+                "reserve_kept": None if lowest is None else bool(lowest >= self.reserve[flight]),
+                "swaps": int(self.swaps[flight])}
 
 
 def _flight_result(
     spec: FlightSpec, dt: float, record_times: np.ndarray, flown: np.ndarray,
     sample_times: np.ndarray, sample_pos: np.ndarray, max_error: float, diverged_at: float,
     saturated: int, steps: int, wall: float, perfect: bool,
+    battery: dict[str, Any] | None = None,
 ) -> FlightResult:
     problem, plan = spec.problem, spec.plan
     keep = record_times <= spec.duration + 1e-9
     record_times, flown = record_times[keep], flown[keep]
-    planned = plan.trajectory.sample(record_times).position
+    trajectory = flown_trajectory(plan)
+    planned = trajectory.sample(record_times).position
     observed = observed_mask(sample_pos, problem.centres_xy, problem.radii)
+    sorties = plan.sorties
+    if sorties is not None:  # the sensor is off during the turnaround
+        cycle_time = np.mod(sample_times, sorties.cycle_period)
+        observed &= (cycle_time < sorties.turnaround_start)[:, None]
     history = run_filter(observed, problem.process_noise, problem.measurement_noise,
                          problem.sampling_rate)
-    period = plan.trajectory.period
-    offset = loop_offset(period, plan.trajectory.dwell)
+    period = trajectory.period
+    offset = 0.0 if sorties is not None else loop_offset(period, trajectory.dwell)
     metrics = coverage_metrics(sample_times, observed, history.prior, period, spec.duration,
                                offset)
     diverged = bool(np.isfinite(diverged_at))
-    boundaries = offset + period * np.arange(0, int(spec.duration / period) + 1)
-    gate = plan.trajectory.sample(offset).position[0]
+    # the gate: the loop boundary, or halfway along the flight from the base (once a cycle)
+    gate_time = offset if sorties is None else 0.5 * sorties.from_base.duration
+    boundaries = gate_time + period * np.arange(0, int(spec.duration / period) + 1)
+    gate = trajectory.sample(gate_time).position[0]
     passages = _gate_passages(record_times, flown, gate, boundaries, period)
     loop_time = float(np.mean(np.diff(passages))) if passages.size >= 2 and not diverged else None
     out: dict[str, Any] = {
@@ -348,7 +430,8 @@ def _flight_result(
         "max_xy_error": max_error,
         "loop_time": loop_time,
         "planned_loop_time": float(period),
-        "planned_max_variance": float(plan.max_variance),
+        "planned_max_variance": float(plan.max_variance if sorties is None
+                                      else sorties.max_variance),
         "diverged": diverged,
         "diverged_at": diverged_at if diverged else None,
         "loops": metrics["loops"],
@@ -361,6 +444,9 @@ def _flight_result(
         "wall_seconds": wall,
         "poi_ids": list(problem.ids),
         "max_variance_per_poi_last_loop": metrics["max_variance_per_poi_last_loop"],
+        **({"battery": battery, "cycle_period": float(sorties.cycle_period),
+            "continuous_max_variance": float(sorties.continuous_max_variance)}
+           if sorties is not None else {}),
     }
     out.update(_shortfall_metrics(problem, plan, sample_times, observed, period, spec.duration,
                                   offset, metrics["max_variance_per_poi_last_loop"]))
@@ -384,7 +470,8 @@ def _shortfall_metrics(
         inside = (sample_times >= start) & (sample_times < end)
         seen &= observed[inside].any(axis=0)
     flown = np.asarray(per_poi_last_loop, dtype=float)
-    planned = np.asarray(plan.peak_variance, dtype=float)
+    planned = np.asarray(plan.peak_variance if plan.sorties is None
+                         else plan.sorties.peak_variance, dtype=float)
     over = (np.isfinite(flown) & (flown > planned * (1.0 + BOUND_TOLERANCE))
             if planned.shape == flown.shape else np.zeros(flown.shape, dtype=bool))
     smallest = int(np.argmin(problem.radii))
@@ -406,7 +493,8 @@ def shortfalls(metrics: dict[str, Any]) -> list[str]:
 
     Judged from the flight metrics alone (flight.json): a diverged flight, no complete loop,
     coverage below 100 %, a variance above the planned bound, an x-y error larger than the
-    smallest observation radius (the vehicle may have left a disc it was to stay in).
+    smallest observation radius (the vehicle may have left a disc it was to stay in), a
+    battery below its reserve on arriving at the base (sorties).
     """
     out: list[str] = []
     if metrics.get("diverged"):
@@ -427,6 +515,10 @@ def shortfalls(metrics: dict[str, Any]) -> list[str]:
                    + (f" ({_names(over)} over their bound)" if over else ""))
     elif over:
         out.append(f"{_names(over)} over their planned bound")
+    battery = metrics.get("battery") or {}
+    if battery.get("reserve_kept") is False:
+        out.append(f"battery below the reserve above the base: charge "
+                   f"{battery['min_charge_at_base']:.3f} < reserve {battery['reserve']:.3g}")
     error, radius = metrics.get("max_xy_error"), metrics.get("min_radius")
     if error is None and metrics.get("diverged"):
         pass  # diverged with a non-finite state: already said
