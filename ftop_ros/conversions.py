@@ -156,16 +156,20 @@ def trajectory_to_msg(
     start_ns: int,
     stamp_ns: int,
     frame_id: str = "map",
+    loop_origin: float = 0.0,
 ) -> TrajectoryMsg:
     """ftop_msgs/Trajectory of a (prefixed) trajectory and the plan its loop comes from.
 
     Args:
-        trajectory: transition prefix (possibly empty) and loop.
-        plan: the optimiser's result (visit order, observations, bound, limits).
+        trajectory: transition prefix (possibly empty) and loop (the plan's
+            ``flown_trajectory``, possibly rotated by a transition).
+        plan: the optimiser's result (visit order, observations, bound, limits, sorties).
         trajectory_id: identifier of this trajectory.
         start_ns: ROS time (ns) of tau = 0, the start of the prefix (the switch time).
         stamp_ns: ROS time (ns) of publication.
         frame_id: frame of every position.
+        loop_origin: time of the plan's periodic part at the published loop's time 0 (a
+            transition's ``join_phase``; 0 without): places the turnaround of sorties.
     """
     message = TrajectoryMsg()
     message.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
@@ -184,6 +188,22 @@ def trajectory_to_msg(
     message.a_max = float(plan.a_max or 0.0)
     message.j_max = float(plan.j_max or 0.0)
     message.sampling_rate = float(plan.sampling_rate)
+    sorties = plan.sorties
+    if sorties is not None:
+        message.has_mission = True
+        message.peak_variance = [float(p) for p in sorties.peak_variance]
+        message.max_variance = float(sorties.max_variance)
+        message.continuous_max_variance = float(sorties.continuous_max_variance)
+        message.base_position = _point(sorties.base)
+        message.hover_position = _point(sorties.hover)
+        message.turnaround_start = float(np.mod(sorties.turnaround_start - loop_origin,
+                                                sorties.cycle_period))
+        message.turnaround_duration = float(sorties.turnaround)
+        message.sortie_time = float(sorties.sortie_time)
+        message.endurance_s = float(sorties.endurance.endurance_s)
+        message.reserve = float(sorties.endurance.reserve)
+        message.loop_period = float(sorties.loop_period)
+        message.loop_passes = int(sorties.passes)
     return message
 
 

@@ -108,6 +108,7 @@ from ftop_core.planning.plan import plan
 from ftop_core.planning.planfile import Plan
 from ftop_core.planning.problem import Poi, Problem, ProblemError
 from ftop_core.planning.region import Limits
+from ftop_core.planning.sorties import sortie_summary
 from ftop_core.planning.transition import (
     PrefixedTrajectory,
     TransitionError,
@@ -688,7 +689,8 @@ class PlannerNode(Node):
             self._publish_status(PlannerStatus.STATE_IDLE, report, text)
             return
         settings = batch[-1].settings
-        problem = Problem(current.pois, resolved.vehicle, resolved.sampling_rate)
+        problem = Problem(current.pois, resolved.vehicle, resolved.sampling_rate,
+                          resolved.endurance)
         what = f"{len(problem.pois)} POIs from {current.origin}"
         active = self._active
         if (active is not None and all(r.source == "vehicle_limits" for r in batch)
@@ -732,9 +734,11 @@ class PlannerNode(Node):
             return
         _, _, slower, why = slower_cruise(result)
         active = published
+        mission = ("" if result.sorties is None else
+                   f"; {sortie_summary(result.sorties)} ({resolved.endurance_source})")
         text = (
             f"trajectory {active.trajectory_id}: {what}, loop {result.loop_time:g} s, worst "
-            f"bound {result.max_variance:.6g}, {resolved.summary()}{notes}"
+            f"bound {result.max_variance:.6g}{mission}, {resolved.summary()}{notes}"
             + (f"; slower cruise: {why}" if slower else f", {result.cruise_note}")
             + f", transition {active.trajectory.transition_duration:.3f} s from "
             f"{active.source.text}, planned in {self._last_planning_time:.2f} s "
@@ -759,7 +763,7 @@ class PlannerNode(Node):
         tracker joins it by its own approach. A planner alone (no tracker state ever seen)
         behaves as before: a transition from the published trajectory, or a planning error.
         """
-        loop = result.trajectory
+        loop = result.flown_trajectory  # the loop, or the whole mission cycle (sorties)
         vehicle = resolved.vehicle
         limits = Limits(vehicle.v_max, vehicle.a_max, vehicle.j_max)
         clock = self.get_clock()
@@ -772,6 +776,7 @@ class PlannerNode(Node):
             progress("transition", attempt / SWITCH_ATTEMPTS)
             begin_ns = clock.now().nanoseconds
             trajectory, flown, start_ns = PrefixedTrajectory(loop=loop), limits, None
+            join_phase = 0.0
             following = self._tracker is not None
             source = transition_source(
                 None if active is None else ActiveTrajectory(active.trajectory_id,
@@ -796,9 +801,11 @@ class PlannerNode(Node):
                     start_ns = active.start_ns + round(switch * _NS)
                     trajectory = transition.trajectory
                     flown = widest_limits(limits, transition.limits)
+                    join_phase = transition.join_phase
             message = trajectory_to_msg(
                 trajectory, result, trajectory_id=self._trajectory_count + 1,
                 start_ns=start_ns or 0, stamp_ns=0, frame_id=settings.frame_id,
+                loop_origin=join_phase,
             )
             stamp_ns = clock.now().nanoseconds
             if start_ns is None or start_ns - stamp_ns >= budget_ns:
@@ -890,11 +897,20 @@ class PlannerNode(Node):
         if active is not None:
             status.trajectory_id = active.trajectory_id
             status.loop_time = float(active.plan.loop_time)
-            status.worst_bound = float(active.plan.max_variance)
+            status.worst_bound = float(active.plan.max_variance if active.plan.sorties is None
+                                       else active.plan.sorties.max_variance)
             (status.cruise_speed, status.slowest_link_speed, status.slower_cruise,
              status.slower_cruise_reason) = slower_cruise(active.plan)
             status.transition_from_id = int(active.source.from_id)
             status.transition_source = _cut(active.source.text, 400)
+            sorties = active.plan.sorties
+            if sorties is not None:
+                status.sorties = True
+                status.cycle_bound = float(sorties.max_variance)
+                status.continuous_bound = float(sorties.continuous_max_variance)
+                status.cycle_period = float(sorties.cycle_period)
+                status.sortie_time = float(sorties.sortie_time)
+                status.loop_passes = int(sorties.passes)
         shown = limits if limits is not None else (active.resolved if active else None)
         if shown is not None:
             for name in LIMIT_NAMES:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ftop_core.planning.plan import PlanOptions
-from ftop_core.planning.problem import RANGES, Problem, Vehicle
+from ftop_core.planning.problem import RANGES, Endurance, Problem, Vehicle
 from ftop_core.planning.vehicle_limits import GRAVITY, VehicleLimitValues, cap_limits
 from ftop_ros.parameter_sources import (
     DEFAULT_SAMPLING_RATE_HZ,
@@ -41,6 +41,7 @@ __all__ = [
     "ResolvedLimits",
     "VehicleLimitValues",
     "coerce_value",
+    "resolve_endurance",
     "resolve_limits",
     "settings_from_parameters",
     "usage",
@@ -108,6 +109,24 @@ PARAMETERS: dict[str, ParameterSpec] = {
                       *SAMPLING_RATE_RANGE_HZ),
         ParameterSpec("altitude", 20.0, "Flight altitude, m (z in frame_id). The problem file's "
                       "unless set.", RANGES["altitude"].low, RANGES["altitude"].high),
+        ParameterSpec("endurance_s", 0.0, "Usable flight time on a full battery, s: the loop "
+                      "is flown in sorties from a base (0 = none). The problem file's "
+                      "(vehicle.endurance_s) unless set.", 0.0, RANGES["endurance_s"].high),
+        ParameterSpec("reserve", 0.2, "Fraction of endurance_s kept for the unexpected. The "
+                      "problem file's unless set.", RANGES["reserve"].low,
+                      RANGES["reserve"].high),
+        ParameterSpec("base_x", 0.0, "Base (pad) x, m (frame_id). The problem file's unless "
+                      "set; with endurance_s set and no base in the file: the origin, where "
+                      "the autopilot's local frame starts.", RANGES["horizontal_position"].low,
+                      RANGES["horizontal_position"].high),
+        ParameterSpec("base_y", 0.0, "Base (pad) y, m.", RANGES["horizontal_position"].low,
+                      RANGES["horizontal_position"].high),
+        ParameterSpec("base_z", 0.0, "Base (pad) z, m.", RANGES["vertical_position"].low,
+                      RANGES["vertical_position"].high),
+        ParameterSpec("turnaround_s", 120.0, "From arriving above the base to leaving it "
+                      "again with a fresh battery (landing, swap, take-off), s. The problem "
+                      "file's unless set.", RANGES["turnaround_s"].low,
+                      RANGES["turnaround_s"].high),
         ParameterSpec("use_vehicle_limits", True, "Plan within the autopilot's limits received "
                       "on `vehicle_limits` (the smaller of the node's and the vehicle's)."),
         ParameterSpec("frame_id", "map", "Frame of the POIs and of every published position "
@@ -211,6 +230,10 @@ def settings_from_parameters(values: Mapping[str, Any]) -> PlannerSettings:
     checked = {name: coerce_value(spec, values[name]) for name, spec in PARAMETERS.items()}
     if not checked["frame_id"]:
         raise ValueError("frame_id: must not be empty")
+    low = RANGES["endurance_s"].low
+    if 0.0 < checked["endurance_s"] < low:
+        raise ValueError(f"endurance_s: must be 0 (no sorties) or >= {low:g} s, got "
+                         f"{checked['endurance_s']!r}")
     if 0.0 < checked["j_max"] < MIN_JERK:
         raise ValueError(f"j_max: must be 0 (no jerk limit) or >= {MIN_JERK:g}, "
                          f"got {checked['j_max']!r}")
@@ -265,6 +288,8 @@ class ResolvedLimits:
     sampling_rate: float
     sources: Mapping[str, str]
     notes: tuple[str, ...] = field(default=())
+    endurance: Endurance | None = None
+    endurance_source: str = ""  # "parameter", "file" or "" (none)
 
     def value(self, name: str) -> float:
         """The value of one of :data:`LIMIT_NAMES` (j_max: 0 = none)."""
@@ -328,13 +353,54 @@ def resolve_limits(
     v_max, a_max = values["v_max"], values["a_max"]
     assert v_max is not None and a_max is not None and values["altitude"] is not None
     assert values["sampling_rate"] is not None
+    endurance, endurance_source = resolve_endurance(settings, explicit, file_problem)
     return ResolvedLimits(
         vehicle=Vehicle(v_max=v_max, a_max=a_max, altitude=values["altitude"],
                         j_max=values["j_max"]),
         sampling_rate=values["sampling_rate"],
         sources=sources,
         notes=tuple(notes),
+        endurance=endurance,
+        endurance_source=endurance_source,
     )
+
+
+#: The parameters of the sorties (endurance, reserve, base, turnaround).
+ENDURANCE_PARAMETERS = ("endurance_s", "reserve", "base_x", "base_y", "base_z", "turnaround_s")
+
+
+def resolve_endurance(settings: PlannerSettings, explicit: Collection[str],
+                      file_problem: Problem | None) -> tuple[Endurance | None, str]:
+    """The sorties' settings and their source ("parameter", "file", or "" for none).
+
+    ``endurance_s`` set as a parameter decides: 0 is no sorties (whatever the file says), more
+    is sorties with the parameters' reserve, base and turnaround (each the file's unless set).
+    Unset, the file's endurance (each value overridden by a parameter that was set), if any.
+    """
+    from_file = file_problem.endurance if file_problem is not None else None
+    if "endurance_s" in explicit:
+        if settings["endurance_s"] == 0.0:
+            return None, ""
+        source = "parameter"
+        endurance_s = float(settings["endurance_s"])
+    elif from_file is not None:
+        source = "file"
+        endurance_s = from_file.endurance_s
+    else:
+        return None, ""
+
+    def value(name: str, from_file_value: float) -> float:
+        if name in explicit or from_file is None:
+            return float(settings[name])
+        return from_file_value
+
+    base = from_file.base if from_file is not None else (0.0, 0.0, 0.0)
+    return Endurance(
+        endurance_s=endurance_s,
+        reserve=value("reserve", from_file.reserve if from_file else 0.0),
+        base=(value("base_x", base[0]), value("base_y", base[1]), value("base_z", base[2])),
+        turnaround_s=value("turnaround_s", from_file.turnaround_s if from_file else 0.0),
+    ), source
 
 
 def usage(program: str = "planner_node") -> str:

@@ -627,3 +627,43 @@ def test_sigterm_while_idle_exits_0(fresh):
     planner.wait_for_line(lambda line: "waiting for POIs" in line, DISCOVERY_TIMEOUT)
     planner.process.send_signal(signal.SIGTERM)
     assert planner.wait(timeout=15.0) == 0, planner.describe()
+
+
+def test_sorties_publish_the_mission_cycle_and_its_bound(fresh, tmp_path):
+    from ftop_core.planning.problem import Endurance
+    from ftop_ros.conversions import trajectory_from_msg
+
+    six = paper_scenario(4, seed=3, size=120.0)
+    endurance = Endurance(endurance_s=600.0, reserve=0.2, base=(-70.0, -70.0, 0.0),
+                          turnaround_s=90.0)
+    path = tmp_path / "sorties.yaml"
+    save_problem(Problem(six.pois, Vehicle(v_max=10.0, a_max=2.5, altitude=20.0), 1.0,
+                         endurance), path)
+    _, client = fresh(f"problem_file:={path}")
+    message = client.latest_trajectory()
+    status = client.status(lambda s: s.state == s.STATE_OK and s.trajectory_id ==
+                           message.trajectory_id, PLAN_TIMEOUT, "ok")
+    assert message.has_mission and status.sorties
+    assert message.period == pytest.approx(status.cycle_period)
+    assert message.max_variance == pytest.approx(status.cycle_bound)
+    assert status.worst_bound == pytest.approx(status.cycle_bound)
+    assert status.cycle_bound > status.continuous_bound == message.continuous_max_variance
+    assert message.sortie_time <= 600.0 * 0.8 + 1e-6 and message.loop_passes >= 1
+    assert message.sortie_time == pytest.approx(message.turnaround_start)
+    assert message.turnaround_duration >= 90.0
+    assert message.period == pytest.approx(message.sortie_time + message.turnaround_duration)
+    # the turnaround holds the vehicle at rest above the base; the cycle starts there too
+    trajectory = trajectory_from_msg(message)
+    hover = np.array([-70.0, -70.0, 20.0])
+    t = message.turnaround_start + np.linspace(0.0, message.turnaround_duration, 7)
+    sample = trajectory.loop.sample(t)
+    assert np.allclose(sample.position, hover, atol=1e-9)
+    assert np.allclose(sample.velocity, 0.0, atol=1e-9)
+    assert (message.hover_position.x, message.hover_position.y) == (-70.0, -70.0)
+    assert "sorties of" in status.message and "(file)" in status.message
+    # endurance_s:=0 switches the sorties off: the continuous loop again
+    assert client.set(endurance_s=0.0)[0].successful
+    plain = client.trajectory_after(message.trajectory_id)
+    assert not plain.has_mission
+    assert plain.max_variance == pytest.approx(status.continuous_bound)
+    assert client.set(endurance_s=5.0)[0].successful is False  # 0 or >= 10 s

@@ -31,6 +31,7 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -97,6 +98,13 @@ class Plan:
     link_speeds: tuple[float, ...] = ()
     slowdowns: tuple[Slowdown, ...] = ()
     sorties: SortiePlan | None = None
+
+    @cached_property
+    def flown_trajectory(self) -> Trajectory:
+        """What a vehicle flies: the loop, or with sorties the whole mission cycle (period C)."""
+        if self.sorties is None:
+            return self.trajectory
+        return self.sorties.cycle_trajectory(self.trajectory)
 
     @property
     def cruise_note(self) -> str:

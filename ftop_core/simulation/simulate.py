@@ -142,9 +142,7 @@ class FlightResult:
 
 def flown_trajectory(plan: Plan) -> Trajectory:
     """What a flight of the plan follows: its loop, or its whole mission cycle (sorties)."""
-    if plan.sorties is None:
-        return plan.trajectory
-    return plan.sorties.cycle_trajectory(plan.trajectory)
+    return plan.flown_trajectory
 
 
 def _reference(plans: Sequence[Trajectory], times: np.ndarray) -> tuple[np.ndarray, ...]:

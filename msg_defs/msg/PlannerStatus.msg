@@ -96,3 +96,15 @@ string slower_cruise_reason
 # flown (tracker phase refused)".
 uint64 transition_from_id
 string transition_source
+
+# Sorties (the problem has an endurance: the loop is flown one battery at a time from a base;
+# see Trajectory.msg): sorties true, the exact bound over the whole mission cycle (cycle_bound,
+# also the trajectory's max_variance) next to the continuous loop's (continuous_bound,
+# = worst_bound of a plan without sorties), the cycle period, the flight time of one sortie and
+# the passes of the loop per sortie. False and zeros without.
+bool sorties
+float64 cycle_bound
+float64 continuous_bound
+float64 cycle_period
+float64 sortie_time
+uint32 loop_passes

@@ -55,3 +55,30 @@ float64 j_max
 
 # Sampling rate f_s of the POI observations, Hz.
 float64 sampling_rate
+
+# Sorties: persistent monitoring beyond one battery (a problem with an endurance,
+# ftop_core/planning/sorties.py). has_mission false: none, and every field below is 0 / empty.
+# With has_mission, the periodic part above (period, segments) is one whole mission cycle, and
+# the timing contract is unchanged: from the hover point above the base (hover_position, at
+# rest) onto the loop, passes of the monitoring loop, back to the hover point, then the
+# turnaround: for loop times [turnaround_start, turnaround_start + turnaround_duration)
+# (mod period) the segments hold the vehicle at rest at hover_position (a tracker that knows
+# nothing of sorties hovers there); a tracker that does descends, lands at base_position,
+# disarms, waits for a fresh battery (swap or charge), arms, takes off, climbs back to
+# hover_position and flies on at the end of the turnaround. The sensor observes nothing during
+# the turnaround. peak_variance and max_variance are then the exact bounds over the whole
+# cycle; continuous_max_variance is the loop's bound without sorties.
+bool has_mission
+geometry_msgs/Point base_position
+geometry_msgs/Point hover_position
+float64 turnaround_start
+float64 turnaround_duration
+# Flight time of one sortie (hover point to hover point), s; the battery's usable flight time
+# endurance_s * (1 - reserve) is at least this.
+float64 sortie_time
+float64 endurance_s
+float64 reserve
+# The monitoring loop inside the cycle: its period, s, and the passes of it per sortie.
+float64 loop_period
+uint32 loop_passes
+float64 continuous_max_variance
