@@ -14,6 +14,7 @@ CONSOLE_SCRIPTS = [
     "synthetic_field = ftop_ros.synthetic_field:main",
     "sitl_vehicle = ftop_ros.sitl_vehicle:main",
     "ftop_demo = ftop_ros.demo:main",
+    "recorder_node = ftop_ros.recorder_node:main",
     "tracker_node = ftop_ros.tracker_node:main",
 ]
 

@@ -33,6 +33,7 @@ from ftop_core.planning.trajectory import (
     Trajectory,
     TrajectoryFormatError,
 )
+from ftop_core.planning.trajectory_message import segment_dict, trajectory_from_fields
 from ftop_core.planning.transition import PrefixedTrajectory
 
 __all__ = [
@@ -98,26 +99,7 @@ def segment_to_msg(segment: Segment) -> TrajectorySegment:
 
 
 def _segment_dict(message: TrajectorySegment) -> dict:
-    if message.type == TrajectorySegment.TYPE_LINE:
-        return {
-            "type": LineSegment.kind,
-            "start_time": message.start_time,
-            "duration": message.duration,
-            "start": _xyz(message.start),
-            "velocity": _xyz(message.velocity),
-        }
-    if message.type == TrajectorySegment.TYPE_BSPLINE:
-        data = {
-            "type": SplineSegment.kind,
-            "start_time": message.start_time,
-            "duration": message.duration,
-            "knot_spacing": message.knot_spacing,
-            "control_points": [_xyz(point) for point in message.control_points],
-        }
-        if message.poi_id:
-            data["poi_id"] = message.poi_id
-        return data
-    raise TrajectoryFormatError(f"trajectory segment: unknown type {message.type}")
+    return segment_dict(message)
 
 
 def segment_from_msg(message: TrajectorySegment) -> Segment:
@@ -133,21 +115,6 @@ def segment_from_msg(message: TrajectorySegment) -> Segment:
     return dataclasses.replace(segment, start_time=float(message.start_time))
 
 
-def _part_from_msgs(
-    messages: Sequence[TrajectorySegment], duration: float, what: str
-) -> Trajectory:
-    """Validated contiguous segments (as a Trajectory over [0, duration))."""
-    data = {
-        "version": TRAJECTORY_FORMAT_VERSION,
-        "period": float(duration),
-        "segments": [_segment_dict(message) for message in messages],
-    }
-    try:
-        return Trajectory.from_dict(data)
-    except (TrajectoryFormatError, ValueError) as error:
-        raise TrajectoryFormatError(f"{what}: {error}") from error
-
-
 def trajectory_to_msg(
     trajectory: PrefixedTrajectory,
     plan: Plan,
@@ -156,6 +123,7 @@ def trajectory_to_msg(
     start_ns: int,
     stamp_ns: int,
     frame_id: str = "map",
+    problem: Problem | None = None,
 ) -> TrajectoryMsg:
     """ftop_msgs/Trajectory of a (prefixed) trajectory and the plan its loop comes from.
 
@@ -166,6 +134,8 @@ def trajectory_to_msg(
         start_ns: ROS time (ns) of tau = 0, the start of the prefix (the switch time).
         stamp_ns: ROS time (ns) of publication.
         frame_id: frame of every position.
+        problem: the problem planned; its POIs' centres and radii fill ``poi_positions`` and
+            ``poi_radii`` (in the order of ``plan.poi_ids``). None: left empty.
     """
     message = TrajectoryMsg()
     message.header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
@@ -180,6 +150,10 @@ def trajectory_to_msg(
     message.observations = [int(d) for d in plan.observations]
     message.peak_variance = [float(p) for p in plan.peak_variance]
     message.max_variance = float(plan.max_variance)
+    if problem is not None:
+        pois = {poi.id: poi for poi in problem.pois}
+        message.poi_positions = [_point(pois[i].position) for i in plan.poi_ids]
+        message.poi_radii = [float(pois[i].radius) for i in plan.poi_ids]
     message.v_max = float(plan.v_max)
     message.a_max = float(plan.a_max or 0.0)
     message.j_max = float(plan.j_max or 0.0)
@@ -190,24 +164,11 @@ def trajectory_to_msg(
 def trajectory_from_msg(message: TrajectoryMsg) -> PrefixedTrajectory:
     """The trajectory of a message; raises TrajectoryFormatError if it is malformed.
 
-    Dwell windows of the loop are rebuilt from the B-spline segments that name a POI.
+    Dwell windows of the loop are rebuilt from the B-spline segments that name a POI
+    (:func:`ftop_core.planning.trajectory_message.trajectory_from_fields`, which records use
+    too).
     """
-    loop = _part_from_msgs(message.segments, message.period, "trajectory loop")
-    dwell = {
-        s.poi_id: (s.start_time, s.start_time + s.duration)
-        for s in loop.segments
-        if isinstance(s, SplineSegment) and s.poi_id
-    }
-    loop = Trajectory(period=loop.period, segments=loop.segments, dwell=dwell)
-    transition: tuple[Segment, ...] = ()
-    if message.transition:
-        prefix = _part_from_msgs(
-            message.transition, message.transition_duration, "trajectory transition"
-        )
-        transition = prefix.segments
-    elif message.transition_duration != 0.0:
-        raise TrajectoryFormatError("trajectory: transition_duration > 0 without segments")
-    return PrefixedTrajectory(loop=loop, transition=transition)
+    return trajectory_from_fields(message)
 
 
 # ------------------------------------------------------------------------------------- problem

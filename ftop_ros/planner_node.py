@@ -689,6 +689,7 @@ class PlannerNode(Node):
             message = trajectory_to_msg(
                 trajectory, result, trajectory_id=self._trajectory_count + 1,
                 start_ns=start_ns or 0, stamp_ns=0, frame_id=settings.frame_id,
+                problem=problem,
             )
             stamp_ns = clock.now().nanoseconds
             if start_ns is None or start_ns - stamp_ns >= budget_ns:

@@ -319,11 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
     planner.add_argument("--plot", help="PNG figure of the plan")
     planner.set_defaults(func=_cmd_plan)
 
+    from .report import register as register_report
     from .simulation import register  # simulate, experiment
     from .sitl_vehicle import register as register_sitl_vehicle
 
     register(commands)
     register_sitl_vehicle(commands)
+    register_report(commands)
     return parser
 
 

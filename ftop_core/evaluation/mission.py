@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.stats import chi2
@@ -57,6 +58,7 @@ __all__ = [
     "MissionReport",
     "mission_report",
     "format_report",
+    "report_json",
 ]
 
 
@@ -458,3 +460,34 @@ def format_report(report: MissionReport, record: MissionRecord) -> str:
     lines.append("  verdict: " + ("the mission met its plan" if report.met_plan else
                                   "FAILED: " + "; ".join(report.failures)))
     return "\n".join(lines)
+
+
+def report_json(report: MissionReport, record: MissionRecord) -> dict[str, Any]:
+    """The report as JSON-ready data (format ``ftop.mission_report`` version 1)."""
+
+    def clean(value: float) -> float | None:
+        return float(value) if math.isfinite(value) else None
+
+    return {
+        "format": "ftop.mission_report", "version": 1,
+        "met_plan": report.met_plan, "failures": list(report.failures),
+        "loops": [{"trajectory_id": loop.trajectory_id, "loop": loop.index + 1,
+                   "start_s": loop.start, "end_s": loop.end, "coverage": loop.coverage,
+                   "missed": list(loop.missed)} for loop in report.loops],
+        "switches": [{"time_s": s.time, "from": s.from_id, "to": s.to_id,
+                      "max_setpoint_step_m": s.max_step, "allowed_step_m": s.allowed_step,
+                      "smooth": s.smooth} for s in report.switches],
+        "variance": [{"trajectory_id": plan.trajectory_id, "poi": poi_id,
+                      "flown_peak": peak, "bound": float(plan.bounds.get(poi_id, math.nan)),
+                      "ratio": peak / float(plan.bounds.get(poi_id, math.nan))}
+                     for plan in record.plans
+                     for poi_id, peak in report.flown_peak.get(plan.trajectory_id, {}).items()],
+        "worst_ratio": report.worst_ratio, "worst_poi": report.worst_poi,
+        "tracking_rms_m": clean(report.tracking_rms), "tracking_max_m": clean(report.tracking_max),
+        "tracking_samples": report.tracking_samples,
+        "nees": None if report.nees is None else {
+            "statistic": report.nees.statistic, "terms": report.nees.terms,
+            "mean": report.nees.mean, "lower": float(report.nees.lower),
+            "upper": float(report.nees.upper), "dof": report.nees.dof,
+            "confidence": report.nees.confidence, "passed": bool(report.nees.passed)},
+    }

@@ -48,6 +48,12 @@ uint32[] observations
 float64[] peak_variance
 float64 max_variance
 
+# Per POI, in the order of poi_ids: the centre of its observation region (m, ENU, in
+# header.frame_id) and its radius (m, x-y distance), as planned: what a flight record's
+# coverage is counted against. Empty from a planner that does not fill them.
+geometry_msgs/Point[] poi_positions
+float64[] poi_radii
+
 # Limits the trajectory was planned with: speed m/s, acceleration m/s^2, jerk m/s^3; 0 = none.
 float64 v_max
 float64 a_max
