@@ -26,3 +26,8 @@ estimator_node:
 synthetic_field:
   ros__parameters:
     seed: 1
+recorder_node:
+  ros__parameters:
+    # every mission topic (ftop_core/records/topics.py); the record's directory is given on
+    # the command line (ftop_demo: <output>/bag; the launch file: record_output)
+    topics: ""

@@ -15,6 +15,7 @@ import argparse
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -62,6 +63,9 @@ NODES: tuple[NodeSpec, ...] = (
     NodeSpec("sitl_vehicle", "sitl_vehicle", (),
              "ftop's simulated MAVLink vehicle (a stand-in for an ArduCopter or PX4 SITL), "
              "publishing its true pose."),
+    NodeSpec("recorder_node", "recorder_node", (),
+             "The flight record: every mission topic into a rosbag2 directory with MCAP "
+             "storage."),
 )
 
 
@@ -168,8 +172,10 @@ def introspect_node(spec: NodeSpec, environment: dict[str, str] | None = None,
     local = Path(sys.executable).parent / executable
     command = [str(local) if local.exists() else executable, *spec.arguments,
                "--ros-args", "-r", f"__ns:={NAMESPACE}"]
+    scratch = tempfile.TemporaryDirectory(prefix="ftop-introspect-")  # what a node writes
     process = subprocess.Popen(command, env=environment, stdin=subprocess.DEVNULL,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               cwd=scratch.name)
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -215,6 +221,7 @@ def introspect_node(spec: NodeSpec, environment: dict[str, str] | None = None,
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+        scratch.cleanup()
 
 
 def _cell(value: Any) -> str:

@@ -94,8 +94,11 @@ def settings_from_parameters(values: Mapping[str, Any], now: float | None = None
 
 
 def _share_dir(package: str) -> Path | None:
-    """A package's installed share directory: the ament index (AMENT_PREFIX_PATH), else this
-    interpreter's prefix (the pip route: the venv is the prefix, nothing sourced)."""
+    """A package's installed share directory, or None.
+
+    The ament index (AMENT_PREFIX_PATH), else this interpreter's prefix (the pip route: the
+    venv is the prefix, nothing sourced).
+    """
     try:
         from ament_index_python.packages import (
             PackageNotFoundError,
@@ -163,7 +166,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``ros2 run ftop_ros recorder_node``: record until SIGINT/SIGTERM, then close the record."""
+    """Entry point of ``ros2 run ftop_ros recorder_node``: record until SIGINT/SIGTERM."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = stop_on_signals()
     node = None

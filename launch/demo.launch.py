@@ -9,7 +9,10 @@ Every node gets ``config/demo.yaml`` (the file ``ftop_demo`` uses) and the scena
 SITL sending to udp 127.0.0.1:14550 instead (``--serial0 udpclient:127.0.0.1:14550``). The
 mid-flight replan of ``make demo`` is a PoiArray on ``pois``: publish
 ``config/scenarios/demo_replan.yaml``'s POIs (e.g. with ``ros2 topic pub``) to see it here.
-The report and picture of ``make demo`` are made by ftop_demo itself, not by this file.
+With ``record:=true`` (the default) recorder_node writes the flight record of every mission topic
+(rosbag2, MCAP storage) into ``record_output`` (default: ``ftop_record_<date>-<time>`` in the
+working directory); ``ftop report <record>`` then prints the report and draws the picture that
+``make demo`` shows.
 """
 
 import os
@@ -45,6 +48,13 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("vehicle", default_value="true",
                                   description="Start sitl_vehicle (false: bring your own)."),
             DeclareLaunchArgument("rviz", default_value="true", description="Start RViz."),
+            DeclareLaunchArgument("record", default_value="true",
+                                  description="Start recorder_node (the flight record)."),
+            DeclareLaunchArgument("record_output", default_value="",
+                                  description="Directory of the record (empty: "
+                                              "ftop_record_<date>-<time>)."),
+            node("recorder_node", [{"output": LaunchConfiguration("record_output")}],
+                 condition=IfCondition(LaunchConfiguration("record"))),
             node("sitl_vehicle", condition=IfCondition(LaunchConfiguration("vehicle"))),
             node("tracker_node"),
             node("planner_node", [problem]),

@@ -7,10 +7,14 @@
 Topics are relative, so ``namespace`` gives one tracker per vehicle (with the planner and the
 estimator of that vehicle in the same namespace). ``auto_start`` is false by default: the node
 then waits until someone else put the vehicle in GUIDED / OFFBOARD and airborne.
+``record:=true`` also starts recorder_node in the same namespace: the flight record of the
+vehicle's mission topics (rosbag2, MCAP) in ``record_output`` (default
+``ftop_record_<date>-<time>`` in the working directory), for ``ftop report``.
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -29,6 +33,21 @@ def generate_launch_description() -> LaunchDescription:
                                   description="Set the mode, arm and take off by ourselves."),
             DeclareLaunchArgument("on_exit", default_value="hold",
                                   description="hold or land on shutdown."),
+            DeclareLaunchArgument("record", default_value="false",
+                                  description="Also start recorder_node (the flight record)."),
+            DeclareLaunchArgument("record_output", default_value="",
+                                  description="Directory of the record (empty: "
+                                              "ftop_record_<date>-<time>)."),
+            Node(
+                package="ftop_ros",
+                executable="recorder_node",
+                name="recorder_node",
+                namespace=LaunchConfiguration("namespace"),
+                parameters=[{"output": LaunchConfiguration("record_output")}],
+                condition=IfCondition(LaunchConfiguration("record")),
+                output="screen",
+                emulate_tty=True,
+            ),
             Node(
                 package="ftop_ros",
                 executable="tracker_node",

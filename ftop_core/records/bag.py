@@ -51,23 +51,132 @@ def _check_layout(path: Path) -> None:
                 f"{path}` rebuilds metadata.yaml from what the storage holds")
         raise RecordError(f"{path}: not a rosbag2 record: no metadata.yaml and no .mcap/.db3 "
                           "file in it")
+    for name in _listed_files(path):
+        file = path / name
+        if not file.is_file():
+            raise RecordError(f"{path}: metadata.yaml lists the storage file {name}, which is "
+                              "missing")
+        if file.suffix == ".mcap":
+            _check_mcap_ends(file)
+
+
+def _listed_files(path: Path) -> list[str]:
+    """The storage files metadata.yaml lists (rosbag2's relative_file_paths)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        listed = data["rosbag2_bagfile_information"]["relative_file_paths"]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError) as error:
+        raise RecordError(f"{path}/metadata.yaml: not rosbag2 metadata "
+                          f"(rosbag2_bagfile_information.relative_file_paths): {error}") from None
+    if not isinstance(listed, list) or not all(isinstance(n, str) for n in listed):
+        raise RecordError(f"{path}/metadata.yaml: relative_file_paths is not a list of names")
+    return listed
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _check_mcap_ends(file: Path) -> None:
+    """An MCAP file starts and ends with its magic; one cut short lacks the closing one."""
+    size = file.stat().st_size
+    with file.open("rb") as stream:
+        head = stream.read(len(_MCAP_MAGIC))
+        stream.seek(max(0, size - len(_MCAP_MAGIC)))
+        tail = stream.read()
+    if head != _MCAP_MAGIC:
+        raise RecordError(f"{file}: not an MCAP file (it does not begin with MCAP's magic)")
+    if size < 2 * len(_MCAP_MAGIC) or tail != _MCAP_MAGIC:
+        raise RecordError(f"{file}: truncated: it ends ({size} bytes) without MCAP's footer and "
+                          "closing magic (the recorder did not finish writing it)")
 
 
 def _reader(path: Path) -> Any:
-    """An open rosbags AnyReader of ``path``; RecordError naming what fails."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag2 import ReaderError
+    """An open rosbags rosbag2 Reader of ``path``; RecordError naming what fails.
+
+    rosbags' low-level reader, not its AnyReader: AnyReader parses the definition of every
+    topic and checks each against the record's type hash, so one topic the report never reads
+    (a ``ros2 bag record -a`` of std_msgs/msg/Char, whose RIHS01 hash rosbags computes
+    differently from rosidl) would make the whole record unreadable.
+    """
+    from rosbags.rosbag2 import Reader, ReaderError
 
     _check_layout(path)
-    reader = AnyReader([path])
     try:
+        reader = Reader(path)
         reader.open()
-    except (AnyReaderError, ReaderError) as error:
+    except ReaderError as error:
         raise RecordError(f"{path}: cannot be read (truncated or corrupt?): {error}") from None
-    except (OSError, ValueError, KeyError, IndexError) as error:
+    except (OSError, ValueError, KeyError, IndexError, TypeError, AssertionError) as error:
         raise RecordError(f"{path}: cannot be read (truncated or corrupt?): "
                           f"{type(error).__name__}: {error}") from None
     return reader
+
+
+def _typestore(path: Path, connections: Iterable[Any]) -> Any:
+    """A rosbags typestore of the types of ``connections``, from their embedded definitions.
+
+    A topic recorded without a definition (a rosbag2 that could not find it) falls back to the
+    standard ROS 2 Jazzy types rosbags ships; a custom type without one is a RecordError.
+    """
+    from rosbags.interfaces import MessageDefinitionFormat
+    from rosbags.typesys import (
+        Stores,
+        TypesysError,
+        get_types_from_idl,
+        get_types_from_msg,
+        get_typestore,
+    )
+
+    store = get_typestore(Stores.EMPTY)
+    jazzy = None
+    for connection in connections:
+        definition = connection.msgdef
+        try:
+            if definition.format == MessageDefinitionFormat.MSG:
+                types = get_types_from_msg(definition.data, connection.msgtype)
+            elif definition.format == MessageDefinitionFormat.IDL:
+                separator = "=" * 80 + "\n"
+                parts = ([part.split("\n", 1)[1] for part in definition.data.split(separator)[1:]]
+                         if definition.data.startswith(separator + "IDL: ")
+                         else [definition.data])
+                types = {}
+                for idl in parts:
+                    types.update(get_types_from_idl(idl))
+            else:
+                jazzy = jazzy or get_typestore(Stores.ROS2_JAZZY)
+                if connection.msgtype not in jazzy.fielddefs:
+                    raise RecordError(
+                        f"{path}: topic {connection.topic} was recorded without the definition "
+                        f"of {connection.msgtype} (and it is not a standard ROS 2 type)")
+                types = {connection.msgtype: jazzy.fielddefs[connection.msgtype]}
+                types.update(_dependencies(jazzy, connection.msgtype))
+            store.register(types)
+        except (TypesysError, ValueError, IndexError, KeyError) as error:
+            raise RecordError(f"{path}: topic {connection.topic}: the record's definition of "
+                              f"{connection.msgtype} does not parse: {error}") from None
+    return store
+
+
+def _dependencies(store: Any, msgtype: str) -> dict[str, Any]:
+    """Every type a type of ``store`` uses, recursively (for a typestore of its own)."""
+    from rosbags.interfaces import Nodetype
+
+    out: dict[str, Any] = {}
+    pending = [msgtype]
+    while pending:
+        _, fields = store.fielddefs[pending.pop()]
+        for _, (kind, detail) in fields:
+            name = None
+            if kind == Nodetype.NAME:
+                name = detail
+            elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and detail[0][0] == Nodetype.NAME:
+                name = detail[0][1]
+            if name is not None and name not in out:
+                out[name] = store.fielddefs[name]
+                pending.append(name)
+    return out
 
 
 def record_topics(path: str | Path) -> dict[str, RecordedTopicInfo]:
@@ -113,11 +222,12 @@ def read_messages(
                 raise RecordError(f"{path}: topic {connection.topic} has type "
                                   f"{connection.msgtype}, expected {expected}")
             connections.append(connection)
+        typestore = _typestore(path, connections)
         counts = {name: 0 for name in wanted}
         try:
             for connection, log_time, raw in _messages(reader, connections):
                 try:
-                    message = reader.deserialize(raw, connection.msgtype)
+                    message = typestore.deserialize_cdr(raw, connection.msgtype)
                 except (SerdeError, ValueError, IndexError, KeyError, TypeError) as error:
                     raise RecordError(
                         f"{path}: topic {connection.topic}: message {counts[connection.topic] + 1}"
@@ -125,8 +235,13 @@ def read_messages(
                         f"definition: {error}") from None
                 counts[connection.topic] += 1
                 out[connection.topic].append((int(log_time), message))
-        except ReaderError as error:
-            raise RecordError(f"{path}: storage ends early or is corrupt: {error}") from None
+        except RecordError:
+            raise
+        except Exception as error:  # noqa: BLE001 - any failure of untrusted bytes: say where
+            kind = "" if isinstance(error, ReaderError) else f"{type(error).__name__}: "
+            raise RecordError(
+                f"{path}: corrupt storage after {sum(counts.values())} of "
+                f"{sum(c.msgcount for c in connections)} messages: {kind}{error}") from None
         listed: dict[str, int] = {}
         for connection in connections:
             listed[connection.topic] = listed.get(connection.topic, 0) + connection.msgcount
@@ -134,6 +249,8 @@ def read_messages(
             if counts[topic] < count:
                 raise RecordError(f"{path}: topic {topic}: the index lists {count} messages, "
                                   f"the storage holds {counts[topic]} (truncated?)")
+        for messages in out.values():  # split records: one file after another
+            messages.sort(key=lambda item: item[0])
         return out
     finally:
         reader.close()
