@@ -261,3 +261,14 @@ def test_latched_topics_are_the_nodes_latched_publishers():
                 if line.startswith(f"| publishes | `{topic.name}` |")]
         for row in rows:
             assert ("transient local" in row) == (topic.durability == LATCHED), row
+
+
+def test_ftop_reports_default_min_loops_is_the_missions():
+    """The help's default is MissionCriteria's (kept out of register: no scipy at start-up)."""
+    from ftop_core.cli.commands import build_parser
+    from ftop_core.evaluation.mission import MissionCriteria
+
+    parser = build_parser()
+    action = next(a for a in parser._subparsers._group_actions[0].choices["report"]._actions
+                  if a.dest == "min_loops")
+    assert f"default: {MissionCriteria().min_loops}," in action.help

@@ -50,8 +50,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
         json_path = outputs.reserve(args.output, "-o") if args.output else None
         plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
         try:
-            record, report = report_from_record(
-                args.record, MissionCriteria(min_loops=args.min_loops), args.namespace)
+            criteria = (MissionCriteria() if args.min_loops is None
+                        else MissionCriteria(min_loops=args.min_loops))
+            record, report = report_from_record(args.record, criteria, args.namespace)
         except RecordError as error:
             raise error_type(str(error)) from None
         if json_path is not None:
@@ -68,18 +69,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    """Add ``report`` to the ``ftop`` subcommands."""
-    from ..evaluation.mission import MissionCriteria
-
+    """Add ``report`` to the ``ftop`` subcommands (imports nothing heavy: scipy is lazy)."""
     report = subparsers.add_parser(
         "report", help="the mission report of a flight record (rosbag2 directory)")
     report.add_argument("record", help="rosbag2 directory (metadata.yaml + .mcap), e.g. "
                                        "demo-output/bag")
     report.add_argument("--namespace", help="the vehicle namespace of the mission topics "
                                             "(default: the one namespace with a trajectory)")
-    report.add_argument("--min-loops", type=_min_loops, default=MissionCriteria().min_loops,
+    report.add_argument("--min-loops", type=_min_loops, default=None,
                         help="complete loops the mission needed to meet its plan "
-                             "(default: %(default)s, as make demo)")
+                             "(default: 2, as make demo)")
     report.add_argument("-o", "--output", help="write the report as JSON here")
     report.add_argument("--plot", help="write the mission picture (PNG) here")
     report.set_defaults(func=_cmd_report)
