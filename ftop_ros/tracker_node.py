@@ -69,6 +69,7 @@ from ftop_core.mavlink.frames import (
     rotation_ned_frd,
 )
 from ftop_core.mavlink.limits import LIMIT_CHECK_MODES, VehicleLimitValues
+from ftop_core.mavlink.link_guard import LinkGuard, LinkSecurity, load_signing_key
 from ftop_core.mavlink.schedule import ScheduledTrajectory
 from ftop_core.mavlink.setpoint import YAW_MODES
 from ftop_core.mavlink.tracker import TickRecord, Tracker
@@ -134,6 +135,14 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                                  "processes saturate the CPU (needs CAP_SYS_NICE or an rtprio "
                                  "limit; if refused, a warning and normal scheduling); 0: "
                                  "normal scheduling.", integer_range(0, 99), True),
+    "signing_key_file": ("", "File with the 32-byte MAVLink 2 signing key (raw, or 64 hex "
+                         "digits; mode 0600, ours): outgoing messages signed, incoming ones "
+                         "without a valid signature dropped and counted on `state`. Empty: an "
+                         "unsigned link. The key is never logged; see docs/flying.md.",
+                         None, True),
+    "vehicle_system_id": (0, "MAVLink system id of the vehicle to fly; messages of other "
+                          "systems are ignored and counted on `state`. 0: the first flight "
+                          "controller heard.", integer_range(0, 255), True),
 }
 
 
@@ -149,6 +158,8 @@ class TrackerSettings:
     on_exit: str
     flight: FlightConfig
     thread_priority: int = 0
+    signing_key_file: str = ""  # the path only: the key is read when the link opens
+    vehicle_system_id: int = 0
 
 
 def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
@@ -171,6 +182,12 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         raise ValueError(str(error)) from None
     if not values["frame_id"]:
         raise ValueError("frame_id: must not be empty")
+    key_file = str(values["signing_key_file"]).strip()
+    if key_file:
+        try:
+            load_signing_key(key_file)  # checked now, read again by the node; never kept here
+        except ValueError as error:
+            raise ValueError(f"signing_key_file: {error}") from None
     flight = FlightConfig(
         autopilot=values["autopilot"],
         auto_start=bool(values["auto_start"]),
@@ -189,6 +206,8 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         on_exit=values["on_exit"],
         flight=flight,
         thread_priority=int(values["setpoint_thread_priority"]),
+        signing_key_file=key_file,
+        vehicle_system_id=int(values["vehicle_system_id"]),
     )
 
 
@@ -223,6 +242,10 @@ class TrackerNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
+        key = load_signing_key(settings.signing_key_file) if settings.signing_key_file else None
+        guard = LinkGuard(key, vehicle_system_id=settings.vehicle_system_id)
+        del key
+        self._security_logged: tuple | None = None
         self.tracker = Tracker(
             settings.mavlink_url,
             system_id=settings.system_id,
@@ -231,6 +254,7 @@ class TrackerNode(Node):
             clock=self._now,
             on_tick=self._on_tick,
             thread_priority=settings.thread_priority,
+            guard=guard,
         )
         self.tracker.start()
         link = self.tracker.link
@@ -238,7 +262,10 @@ class TrackerNode(Node):
         self.get_logger().info(
             f"MAVLink {settings.mavlink_url} as {settings.system_id}/{settings.component_id}, "
             f"autopilot {settings.flight.autopilot}, {1.0 / settings.flight.setpoint_period:g} "
-            f"Hz, auto_start {settings.flight.auto_start}, I/O thread {scheduling}"
+            f"Hz, auto_start {settings.flight.auto_start}, I/O thread {scheduling}, "
+            + (f"signed (key file {settings.signing_key_file})" if guard.signed else "unsigned")
+            + (f", vehicle system {settings.vehicle_system_id}"
+               if settings.vehicle_system_id else "")
         )
         if link.scheduling_refused:
             self.get_logger().warning(
@@ -405,8 +432,11 @@ class TrackerNode(Node):
         self._odom_pub.publish(odom)
 
     def _publish_state(self, record: TickRecord, status: TrackerStatus) -> None:
+        security = record.telemetry.security or LinkSecurity(signed=False)
+        self._log_security(security, status.link_up)
         key = (status.phase, status.message, status.link_up, status.mode, status.armed,
-               status.trajectory_id, status.last_error, status.last_command)
+               status.trajectory_id, status.last_error, status.last_command,
+               security.signed, security.dropped_unsigned_or_bad > 0, security.other_senders > 0)
         wall = time.monotonic()
         if key == self._last_state and wall - self._last_state_wall < 1.0:
             return
@@ -435,7 +465,25 @@ class TrackerNode(Node):
             refused_limits=[float(v.vehicle_limit) for v in status.refused],
             warning_quantities=[v.quantity for v in status.warnings],
         )
+        state.link_signed = security.signed
+        state.dropped_unsigned = security.unsigned
+        state.dropped_bad_signature = security.bad_signature
+        state.dropped_replayed = security.replayed
+        state.ignored_other_senders = security.other_senders
+        state.vehicle_system_id = int(record.telemetry.system_id or 0)
+        state.vehicle_address = security.vehicle_address
+        state.link_security = security.diagnosis(status.link_up)
         self._state_pub.publish(state)
+
+    def _log_security(self, security: LinkSecurity, link_up: bool) -> None:
+        """A warning when messages start being dropped or ignored, or the link cannot verify."""
+        kind = (link_up, security.unsigned > 0, security.bad_signature > 0,
+                security.replayed > 0, security.other_senders > 0)
+        if kind == self._security_logged:
+            return
+        self._security_logged = kind
+        if any(kind[1:]):
+            self.get_logger().warning(f"MAVLink link: {security.diagnosis(link_up)}")
 
     @staticmethod
     def _limits_message(limits: VehicleLimitValues, header: Header) -> VehicleLimits:

@@ -10,6 +10,7 @@ then waits until someone else put the vehicle in GUIDED / OFFBOARD and airborne.
 ``record:=true`` also starts recorder_node in the same namespace: the flight record of the
 vehicle's mission topics (rosbag2, MCAP) in ``record_output`` (default
 ``ftop_record_<date>-<time>`` in the working directory), for ``ftop report``.
+``signing_key_file:=PATH`` signs the MAVLink link (docs/flying.md, "A signed link").
 """
 
 from launch import LaunchDescription
@@ -33,6 +34,9 @@ def generate_launch_description() -> LaunchDescription:
                                   description="Set the mode, arm and take off by ourselves."),
             DeclareLaunchArgument("on_exit", default_value="hold",
                                   description="hold or land on shutdown."),
+            DeclareLaunchArgument("signing_key_file", default_value="",
+                                  description="MAVLink 2 signing key file (empty: unsigned; "
+                                              "docs/flying.md)."),
             DeclareLaunchArgument("record", default_value="false",
                                   description="Also start recorder_node (the flight record)."),
             DeclareLaunchArgument("record_output", default_value="",
@@ -59,6 +63,7 @@ def generate_launch_description() -> LaunchDescription:
                     "auto_start": ParameterValue(LaunchConfiguration("auto_start"),
                                                  value_type=bool),
                     "on_exit": LaunchConfiguration("on_exit"),
+                    "signing_key_file": LaunchConfiguration("signing_key_file"),
                 }],
                 output="screen",
                 emulate_tty=True,

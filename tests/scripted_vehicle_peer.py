@@ -28,12 +28,17 @@ class Peer:
         answer: command -> function(message) returning a MAV_RESULT, or None for no answer.
         parameters: name -> value it answers PARAM_REQUEST_READ with (absent: no answer).
         ignore_parameter_requests: how many PARAM_REQUEST_READ to drop before answering.
+        position: the LOCAL_POSITION_NED it reports (m, NED).
+        signing_key: sign what it sends with this key (pymavlink's own signing, link id 1),
+            reading everything it receives.
     """
 
     def __init__(self, url: str, *, system_id: int = 1, autopilot: int = 3,
                  answer: dict[int, Callable[[Any], int | None]] | None = None,
                  parameters: dict[str, float] | None = None,
-                 ignore_parameter_requests: int = 0, position_rate: float = 0.0):
+                 ignore_parameter_requests: int = 0, position_rate: float = 0.0,
+                 position: tuple[float, float, float] = (1.0, 2.0, -3.0),
+                 signing_key: bytes | None = None):
         self.url = url
         self.system_id = system_id
         self.autopilot = autopilot
@@ -41,8 +46,11 @@ class Peer:
         self.parameters = parameters or {}
         self.ignore_parameter_requests = ignore_parameter_requests
         self.position_rate = position_rate
+        self.position = position
+        self.signing_key = signing_key
         self.heartbeats = True
         self.custom_mode = 0
+        self.base_mode = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED; | 0x80 when armed
         self.received: list[tuple[float, Any]] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -70,16 +78,20 @@ class Peer:
         self.connection = mavutil.mavlink_connection(
             self.url, source_system=self.system_id, source_component=1,
             dialect="ardupilotmega")
+        if self.signing_key is not None:
+            self.connection.setup_signing(self.signing_key, sign_outgoing=True, link_id=1,
+                                          allow_unsigned_callback=lambda mav, message_id: True)
         heartbeat = position = 0.0
         while not self._stop.is_set():
             now = time.monotonic()
             if self.heartbeats and now - heartbeat >= 0.5:
                 heartbeat = now
-                self.connection.mav.heartbeat_send(2, self.autopilot, 1, self.custom_mode, 3)
+                self.connection.mav.heartbeat_send(2, self.autopilot, self.base_mode,
+                                                   self.custom_mode, 3)
             if self.position_rate and now - position >= 1.0 / self.position_rate:
                 position = now
                 self.connection.mav.local_position_ned_send(
-                    int(now * 1000) & 0xFFFFFFFF, 1.0, 2.0, -3.0, 0.1, 0.2, -0.3)
+                    int(now * 1000) & 0xFFFFFFFF, *self.position, 0.1, 0.2, -0.3)
             try:
                 message = self.connection.recv_match(blocking=True, timeout=0.01)
             except OSError:

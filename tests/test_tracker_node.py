@@ -43,12 +43,26 @@ def start(*parameters: str) -> PythonChild:
     ("on_exit:=rtl", "on_exit"),
     ("autopilot:=inav", "autopilot"),
     ("setpoint_thread_priority:=100", "setpoint_thread_priority"),
+    ("vehicle_system_id:=256", "vehicle_system_id"),
+    ("signing_key_file:=/nonexistent/vehicle.key",
+     "signing_key_file: signing key file /nonexistent/vehicle.key: does not exist"),
 ])
 def test_invalid_start_up_parameters_exit_2_with_the_reason(parameter, message):
     child = start(parameter)
     assert child.wait(30.0) == 2
     output = "\n".join(child.output) + child.describe()
     assert "tracker_node: invalid parameter" in output and message in output
+
+
+def test_a_signing_key_others_can_read_is_refused_and_never_shown(tmp_path):
+    key = tmp_path / "vehicle.key"
+    key.write_bytes(bytes(range(7, 39)))
+    key.chmod(0o640)
+    child = start(f"signing_key_file:={key}")
+    assert child.wait(30.0) == 2
+    output = "\n".join(child.output) + child.describe()
+    assert f"signing_key_file: signing key file {key}: mode 0640 lets others read" in output
+    assert bytes(range(7, 39)).hex() not in output
 
 
 @pytest.fixture
@@ -91,6 +105,11 @@ def test_state_limits_bad_trajectory_and_clean_exit(client):
                              40.0, step=client.spin, what="state: link up, waiting")
             assert (state.autopilot, state.mode, state.phase_name) == (
                 "ardupilot", "STABILIZE", "waiting")
+            # without signing_key_file: an unsigned link, locked on the peer's id and address
+            assert not state.link_signed and state.link_security == "unsigned"
+            assert state.vehicle_system_id == 1
+            assert state.vehicle_address.startswith("127.0.0.1:")
+            assert (state.dropped_unsigned, state.ignored_other_senders) == (0, 0)
             limits = wait_for(lambda: client.limits[-1] if client.limits else None, 10.0,
                               step=client.spin, what="vehicle_limits")
             assert (limits.v_max, limits.a_max, limits.j_max) == (10.0, 2.5, 5.0)

@@ -320,12 +320,14 @@ def build_parser() -> argparse.ArgumentParser:
     planner.set_defaults(func=_cmd_plan)
 
     from .report import register as register_report
+    from .signing import register as register_signing
     from .simulation import register  # simulate, experiment
     from .sitl_vehicle import register as register_sitl_vehicle
 
     register(commands)
     register_sitl_vehicle(commands)
     register_report(commands)
+    register_signing(commands)
     return parser
 
 

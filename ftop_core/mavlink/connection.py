@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from .link_guard import LinkGuard, LinkSecurity
 from .protocol import (
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -185,6 +186,7 @@ class Telemetry:
     statustexts: tuple[tuple[float, int, str], ...] = ()
     connection_error: str = ""
     setpoints_sent: int = 0
+    security: LinkSecurity | None = None  # signing and ignored senders (link_guard)
 
     @property
     def armed(self) -> bool:
@@ -242,6 +244,8 @@ class MavlinkLink:
             ``rtprio`` limit), so that setpoints leave on time when other processes saturate
             the cores. If that is refused the thread runs normally and :attr:`scheduling` says
             why (never silently).
+        guard: signing and the vehicle's source (:class:`.link_guard.LinkGuard`); None: an
+            unsigned link that locks on the first flight controller heard.
     """
 
     def __init__(
@@ -263,8 +267,10 @@ class MavlinkLink:
         parameter_attempts: int = 3,
         clock: Callable[[], float] = time.monotonic,
         thread_priority: int = 0,
+        guard: LinkGuard | None = None,
     ) -> None:
         self.url = validate_url(url)
+        self.guard = guard if guard is not None else LinkGuard()
         if isinstance(thread_priority, bool) or not 0 <= int(thread_priority) <= 99:
             raise ValueError(f"thread_priority must be 0..99, got {thread_priority!r}")
         self._thread_priority = int(thread_priority)
@@ -369,6 +375,7 @@ class MavlinkLink:
                 statustexts=tuple(self._statustexts),
                 connection_error=self._connection_error,
                 setpoints_sent=self._setpoints_sent,
+                security=self.guard.snapshot(),
                 **self._fields,
             )
 
@@ -523,6 +530,7 @@ class MavlinkLink:
                 self._connection_error = f"cannot open {self.url}: {error}"
             return
         connection.mav.robust_parsing = True
+        self.guard.attach(connection)
         self._tcp = self.url.startswith(("tcp:", "tcpin:"))
         self._connection = connection
         with self._lock:
@@ -544,7 +552,7 @@ class MavlinkLink:
         connection = self._connection
         for attempt in range(1 if self._tcp else 64):  # bounded, so ticks are never starved
             try:
-                data = connection.recv(65536)
+                data = self.guard.receive(connection)
             except OSError as error:
                 self._close(f"receive failed: {error}")
                 return
@@ -566,9 +574,12 @@ class MavlinkLink:
     def _handle(self, message: Any, now: float) -> None:
         kind = message.get_type()
         if kind == "BAD_DATA":
+            self.guard.dropped(message)
             return
         source = (message.get_srcSystem(), message.get_srcComponent())
         vehicle = self._fields.get("system_id"), self._fields.get("component_id")
+        if not self.guard.admit(message, vehicle):
+            return
         if kind == "HEARTBEAT":
             if vehicle[0] is None:
                 if message.autopilot == MAV_AUTOPILOT_INVALID or message.type in (
@@ -580,6 +591,8 @@ class MavlinkLink:
                 vehicle = source
             if source != vehicle:
                 return
+            if not self._link_up:
+                self.guard.locked()
             with self._lock:
                 self._fields.update(
                     autopilot=int(message.autopilot),
@@ -644,6 +657,8 @@ class MavlinkLink:
             self._link_up = up
             self._link_up_since = now if up else None
             self._link_changes += 1
+        if not up:
+            self.guard.link_lost()
         if up:
             for message_id, rate in self._message_rates.items():
                 interval = 1e6 / rate if rate > 0 else -1

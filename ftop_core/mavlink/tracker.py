@@ -34,6 +34,7 @@ from .flight import (
     VehicleView,
 )
 from .frames import ned_to_enu, yaw_ned_to_enu
+from .link_guard import LinkGuard
 from .manoeuvres import plan_approach
 from .schedule import ScheduledTrajectory
 from .setpoint import SetpointEnu, SetpointNed, to_ned
@@ -139,6 +140,8 @@ class Tracker:
         message_rates, link_timeout, thread_priority: passed to
             :class:`.connection.MavlinkLink` (``thread_priority``: SCHED_FIFO priority of the
             I/O thread, 0 for normal scheduling).
+        guard: the link's signing and source filter (:class:`.link_guard.LinkGuard`); None:
+            unsigned, locked on the first flight controller heard.
     """
 
     def __init__(
@@ -153,6 +156,7 @@ class Tracker:
         message_rates: Mapping[int, float] = DEFAULT_MESSAGE_RATES,
         link_timeout: float = 3.0,
         thread_priority: int = 0,
+        guard: LinkGuard | None = None,
     ) -> None:
         self.config = config
         self._clock = clock
@@ -183,6 +187,7 @@ class Tracker:
             message_rates=message_rates,
             link_timeout=link_timeout,
             thread_priority=thread_priority,
+            guard=guard,
         )
 
     def start(self) -> Tracker:

@@ -54,3 +54,27 @@ string[] refused_quantities
 float64[] refused_values
 float64[] refused_limits
 string[] warning_quantities
+
+# ---- The MAVLink link's signing and the senders it ignores (tracker_node parameters
+# ---- signing_key_file and vehicle_system_id; ftop_core/mavlink/link_guard.py).
+# true: outgoing messages are signed and incoming ones without a valid signature are dropped;
+# false: an unsigned link (no signing_key_file), which reads signed and unsigned messages.
+bool link_signed
+# Incoming messages dropped since start (signed links only): without a signature, with a
+# signature that does not verify (another key, changed bytes), with a valid signature but an
+# old timestamp (replayed).
+uint64 dropped_unsigned
+uint64 dropped_bad_signature
+uint64 dropped_replayed
+# Messages ignored since start because another sender than the vehicle sent them: another
+# system id, or the vehicle's ids from another network address (a second vehicle answering on
+# the same port, a spoofer). They never reach pose, odom or the tracker's decisions.
+uint64 ignored_other_senders
+# The vehicle the link listens to: its system id (0 until one is heard) and, on UDP, the
+# address its messages come from ("HOST:PORT"; "" on TCP and serial links, or not yet known).
+uint8 vehicle_system_id
+string vehicle_address
+# One line: signed or unsigned, what was dropped or ignored and why, the last such message
+# (e.g. "signed; ignored 12 unsigned; last: COMMAND_LONG from system 1 component 1 at
+# 127.0.0.1:40311: unsigned").
+string link_security
