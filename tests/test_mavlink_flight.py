@@ -526,3 +526,19 @@ def test_a_short_gap_in_positions_is_ridden_out_a_long_one_stops_the_setpoints()
     run.vehicle.position_age = 3.0
     step = run.step(fresh=False)
     assert step.setpoint is None and step.status.phase == "waiting"
+
+
+def test_auto_start_that_gave_up_stays_given_up_until_a_new_trajectory():
+    run = Run(StandIn(ARDUPILOT, arm_rejections=1000), square_loop(), auto_start=True,
+              max_arm_requests=3)
+    step = run.until(lambda s: "gave up" in s.status.message, 120.0, "giving up")
+    assert step.status.last_error == "auto_start gave up: arming refused 3 times"
+    assert len(run.commands(MAV_CMD_COMPONENT_ARM_DISARM)) == 3
+    given_up = run.now
+    run.for_seconds(10.0)
+    assert not run.commands(since=given_up)  # no new round of requests by itself
+    assert run.steps[-1][1].status.phase == "waiting"
+    assert "gave up" in run.steps[-1][1].status.message
+    run.add(square_loop(speed=2.0, side=10.0), trajectory_id=2)  # a new trajectory: again
+    run.for_seconds(10.0)
+    assert run.commands(MAV_CMD_COMPONENT_ARM_DISARM, since=given_up + 10.0)

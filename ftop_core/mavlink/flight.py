@@ -20,7 +20,9 @@ Start-up with ``auto_start`` (``shared/reference/mavlink-autopilots.md``):
   ready is reverted: it is requested again, at most ``max_mode_requests`` times, but only before
   arming), arm, send NAV_TAKEOFF as soon as the HEARTBEAT shows armed (the auto-disarm delay is
   ~10 s), wait for the altitude. A failed take-off (the vehicle disarms again) restarts the
-  sequence, at most ``max_takeoff_attempts`` times.
+  sequence, at most ``max_takeoff_attempts`` times. Having given up (mode, arming or take-off
+  refused every time), auto_start tries again only for a newly received trajectory or after a
+  reconnection: the ``max_*`` limits bound the requests, not one round of them.
 - PX4: stream setpoints (hold where the vehicle is) for more than ``stream_before_mode_s`` at
   the setpoint rate (>= 2 Hz) before requesting OFFBOARD, check it, arm (retried while PX4 says
   TEMPORARILY_REJECTED), then climb with setpoints (an approach onto a hover point).
@@ -362,6 +364,7 @@ class FlightController:
         self._commanding = False  # we sent setpoints to, or armed, this vehicle
         self._session: int | None = None
         self._startup: _Startup | None = None
+        self._gave_up: tuple[int, int] | None = None  # (session, arrivals) auto_start gave up at
         self._awaiting: dict[int, float] = {}  # MAV_CMD -> when sent
         # setpoint source
         self._hold: Stop | None = None
@@ -688,7 +691,9 @@ class FlightController:
             step.setpoint = self._idle_setpoint(vehicle, autopilot)
             return
         latest = self._schedule.latest()
-        if self.config.auto_start and latest is not None and not obs.stale:
+        given_up = self._gave_up == (vehicle.session, self._schedule.arrivals)
+        if self.config.auto_start and latest is not None and not obs.stale and not given_up:
+            self._gave_up = None
             self.phase = "taking_off"
             stage = "stream" if autopilot.stream_before_mode_s > 0 else "mode"
             self._startup = _Startup(stage=stage, ground=vehicle.position.copy())
@@ -699,6 +704,8 @@ class FlightController:
         if self._refused:
             self.phase = "refused"
             self._message = "refused: " + "; ".join(v.describe() for v in self._refused)
+        elif given_up and self.config.auto_start:
+            pass  # the give-up's message stands until a new trajectory or a reconnection
         elif self._limits is None:
             self._message = "reading the autopilot's limit parameters"
         elif latest is None:
@@ -978,6 +985,8 @@ class FlightController:
         self._message = self._last_error
         self._startup = None
         self.phase = "waiting"
+        # not again on this link session and trajectory: a new one, or a reconnection, retries
+        self._gave_up = (vehicle.session, self._schedule.arrivals)
         step.setpoint = self._idle_setpoint(vehicle, autopilot)
 
     # ------------------------------------------------------------------------------ exit
