@@ -7,6 +7,7 @@
 #   make msgs      build and install msg_defs/ (ament_cmake package ftop_msgs) into .venv
 #   make install   pip install this package (ftop_core + ftop_ros, non-editable) into .venv
 #   make lint      ruff check
+#   make mutation  mutation testing of the safety modules (mutmut; opt-in, ~N min on 2 cores)
 #   make pytest    pytest only (PYTEST_ARGS="-k name" to select)
 #   make clean     remove .venv and build leftovers
 #
@@ -33,7 +34,7 @@ PKG_DIRS := $(wildcard ftop_core ftop_ros config launch resource)
 PKG_SOURCES := package.xml setup.py setup.cfg \
 	$(shell find $(PKG_DIRS) -not -path '*/__pycache__*' -not -name '*.pyc' 2>/dev/null)
 
-.PHONY: all test demo venv msgs install lint pytest clean lock
+.PHONY: all test demo venv msgs install lint pytest clean lock mutation
 .DELETE_ON_ERROR:
 
 all: test
@@ -106,6 +107,16 @@ $(STAMPS)/install: $(STAMPS)/msgs $(PKG_SOURCES)
 	test -f $(VENV)/share/ament_index/resource_index/packages/ftop_ros
 	@touch $@
 
+# Mutation testing (benchmarks/mutation.py): not part of `make test`. The tool comes from
+# requirements-mutation.txt (pinned by requirements-lock.txt); MUTATION_ARGS="--only limits".
+MUTATION_ARGS ?=
+mutation: $(STAMPS)/mutation-tools $(STAMPS)/install
+	nice -n 19 $(PY) benchmarks/mutation.py $(MUTATION_ARGS)
+
+$(STAMPS)/mutation-tools: $(STAMPS)/venv requirements-mutation.txt
+	$(PY) -m pip install $(PIP_FLAGS) -r requirements-mutation.txt -c requirements-lock.txt
+	@touch $@
+
 lint: $(STAMPS)/venv
 	@echo "== ruff"
 	$(VENV)/bin/ruff check $(wildcard $(LINT_PATHS))
@@ -114,7 +125,7 @@ lint: $(STAMPS)/venv
 lock:
 	rm -rf $(VENV)-lock && $(PYTHON) -m venv $(VENV)-lock
 	$(VENV)-lock/bin/python -m pip install $(PIP_FLAGS) --quiet --dry-run --ignore-installed \
-		--report $(VENV)-lock/report.json -r requirements-dev.txt
+		--report $(VENV)-lock/report.json -r requirements-dev.txt -r requirements-mutation.txt
 	{ echo "# Full resolved set of requirements-dev.txt, used as pip constraints by the Makefile."; \
 	  echo "# Regenerate with \`make lock\` after changing a requirements file."; \
 	  $(VENV)-lock/bin/python -c 'import json, sys; \

@@ -6,7 +6,14 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from hypothesis import Phase, settings
 from ros_helpers import ensure_ament_prefix_path, isolate_ros_environment
+
+# benchmarks/mutation.py (--hypothesis-profile=mutation): the same examples for every mutant,
+# and a failing example is not shrunk (a killed mutant needs no minimal example, and shrinking
+# takes most of the time of a kill).
+settings.register_profile("mutation", derandomize=True, database=None, deadline=None,
+                          phases=(Phase.explicit, Phase.reuse, Phase.generate))
 
 # Lanes of tests/run_lanes.sh (make test runs them concurrently): the real-autopilot flights,
 # the other tests that run nodes or MAVLink peers in real time, and (unmarked) pure computation.
