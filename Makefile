@@ -121,12 +121,13 @@ lint: $(STAMPS)/venv
 	@echo "== ruff"
 	$(VENV)/bin/ruff check $(wildcard $(LINT_PATHS))
 
-# Re-resolve requirements-dev.txt and rewrite the full pin list (needs the package index).
+# Re-resolve requirements-dev.txt (and requirements-mutation.txt) and rewrite the full pin list
+# (needs the package index).
 lock:
 	rm -rf $(VENV)-lock && $(PYTHON) -m venv $(VENV)-lock
 	$(VENV)-lock/bin/python -m pip install $(PIP_FLAGS) --quiet --dry-run --ignore-installed \
 		--report $(VENV)-lock/report.json -r requirements-dev.txt -r requirements-mutation.txt
-	{ echo "# Full resolved set of requirements-dev.txt, used as pip constraints by the Makefile."; \
+	{ echo "# Full resolved set of requirements-dev.txt and requirements-mutation.txt (make mutation), used as pip constraints by the Makefile."; \
 	  echo "# Regenerate with \`make lock\` after changing a requirements file."; \
 	  $(VENV)-lock/bin/python -c 'import json, sys; \
 		r = json.load(open(sys.argv[1])); \

@@ -92,6 +92,7 @@ TARGETS = (
 #: mutmut runs, per mutant, only those of them that call the mutated function.
 TESTS = (
     "tests/test_mavlink_limits.py",
+    "tests/test_limit_boundaries.py",
     "tests/test_mavlink_frames.py",
     "tests/test_mavlink_setpoint.py",
     "tests/test_mavlink_flight.py",
@@ -101,6 +102,7 @@ TESTS = (
     "tests/test_region.py",
     "tests/test_trajectory.py",
     "tests/test_planner_settings.py",
+    "tests/test_tracker_settings.py",
 )
 
 # mutmut's exit codes (mutmut.stats.status_by_exit_code) by what they mean here
@@ -218,7 +220,7 @@ def run_mutmut(scratch: Path, targets: tuple[Target, ...], jobs: int) -> int:
         sys.exit(f"mutation: {mutmut} is missing (make mutation installs "
                  "requirements-mutation.txt)")
     globs = [g for t in targets for g in mutant_globs(t)]
-    env = dict(os.environ, PYTHONSAFEPATH="1")
+    env = dict(os.environ, PYTHONSAFEPATH="1", PYTHONUNBUFFERED="1")
     command = [str(mutmut), "run", "--max-children", str(jobs), *globs]
     # mutmut's spinner and progress redraw one line with \r: keep the log, show a progress
     # line a minute and the lines that stay

@@ -105,3 +105,94 @@ def test_body_rates_flip_pitch_and_yaw():
     from ftop_core.mavlink.frames import body_rates_frd_to_flu
 
     assert body_rates_frd_to_flu((0.1, 0.2, 0.3)).tolist() == [0.1, -0.2, -0.3]
+
+
+# --- boundaries pinned for mutation testing (benchmarks/mutation.py) ---------------------------
+
+
+@pytest.mark.parametrize("enu, ned", [
+    ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),  # east -> NED y
+    ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),  # west
+    ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),  # north -> NED x
+    ((0.0, -1.0, 0.0), (-1.0, 0.0, 0.0)),  # south
+    ((0.0, 0.0, 1.0), (0.0, 0.0, -1.0)),  # up -> NED -z
+    ((0.0, 0.0, -1.0), (0.0, 0.0, 1.0)),  # down
+])
+def test_every_axis_and_sign_maps_alone(enu, ned):
+    assert enu_to_ned(enu).tolist() == list(ned)
+    assert ned_to_enu(ned).tolist() == list(enu)
+    rows = np.array([enu, enu]) * np.array([[2.0], [-3.0]])  # (n, 3) arrays row by row
+    assert enu_to_ned(rows).tolist() == (np.array([ned, ned]) * [[2.0], [-3.0]]).tolist()
+
+
+@pytest.mark.parametrize("yaw_enu, yaw_ned", [
+    (0.0, math.pi / 2),  # nose east
+    (math.pi / 2, 0.0),  # nose north
+    (-math.pi / 2, math.pi),  # nose south: +pi, not -pi
+    (math.pi, -math.pi / 2),  # nose west
+    (math.pi / 4, math.pi / 4),  # north-east is the same angle in both
+    (-math.pi / 4, 3 * math.pi / 4),  # south-east
+])
+def test_headings_of_every_quadrant_both_ways(yaw_enu, yaw_ned):
+    assert math.isclose(yaw_enu_to_ned(yaw_enu), yaw_ned, abs_tol=1e-12)
+    assert math.isclose(yaw_ned_to_enu(yaw_ned), math.remainder(yaw_enu, 2 * math.pi),
+                        abs_tol=1e-12)
+
+
+def test_wrap_angle_at_the_seam_is_plus_pi():
+    assert wrap_angle(-math.pi) == math.pi
+    assert wrap_angle(3 * math.pi) == math.pi  # remainder() gives -pi here (ties to even)
+    assert wrap_angle(math.pi) == math.pi
+    assert wrap_angle(-math.pi + 1e-9) == pytest.approx(-math.pi + 1e-9, abs=1e-15)
+    assert wrap_angle(2 * math.pi + 0.5) == pytest.approx(0.5)
+
+
+def test_yaw_rates_of_either_sign():
+    for rate in (0.7, -0.7, 0.0):
+        assert yaw_rate_enu_to_ned(rate) == -rate
+        assert yaw_rate_ned_to_enu(rate) == -rate
+
+
+def test_quaternion_of_every_rotation_against_scipy():
+    """Random rotations (all four branches of the conversion), half turns about each axis and
+    the identity, against scipy's quaternion with w >= 0."""
+    from scipy.spatial.transform import Rotation
+
+    from ftop_core.mavlink.frames import quaternion_from_rotation
+
+    matrices = list(Rotation.random(400, random_state=7).as_matrix())
+    matrices += [np.diag(d) for d in ([1, -1, -1], [-1, 1, -1], [-1, -1, 1], [1, 1, 1])]
+    branches = set()
+    for matrix in matrices:
+        q = np.array(quaternion_from_rotation(matrix))
+        expected = Rotation.from_matrix(matrix).as_quat()
+        if expected[3] < 0 or (expected[3] == 0 and np.dot(q, expected) < 0):
+            expected = -expected
+        assert q[3] >= 0.0
+        assert np.allclose(q, expected, atol=1e-12), (matrix, q, expected)
+        assert math.isclose(np.linalg.norm(q), 1.0, rel_tol=1e-12)
+        trace = np.trace(matrix)
+        branches.add("trace" if trace > 0 else int(np.argmax(np.diag(matrix))))
+    assert branches == {"trace", 0, 1, 2}
+
+
+def test_quaternion_is_normalised_and_w_is_made_non_negative():
+    from ftop_core.mavlink.frames import quaternion_from_rotation
+
+    # just past a half turn about z and about x: w < 0 before the sign fix (two branches)
+    for matrix in (np.array([[-1.0, 0.1, 0.0], [-0.1, -1.0, 0.0], [0.0, 0.0, 1.0]]),
+                   np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.1], [0.0, -0.1, -1.0]])):
+        # 2 % off a rotation (rows of length 1.025): still a unit quaternion
+        x, y, z, w = quaternion_from_rotation(matrix * 1.02)
+        assert math.isclose(x * x + y * y + z * z + w * w, 1.0, rel_tol=1e-12)
+        assert w > 0.0
+
+
+def test_body_rates_of_either_sign_on_every_axis():
+    from ftop_core.mavlink.frames import body_rates_frd_to_flu
+
+    for k, sign in ((0, 1.0), (1, -1.0), (2, -1.0)):
+        rates = np.zeros(3)
+        rates[k] = 0.5
+        assert body_rates_frd_to_flu(rates).tolist() == (sign * rates).tolist()
+        assert body_rates_frd_to_flu(-rates).tolist() == (-sign * rates).tolist()
