@@ -110,6 +110,7 @@ KILLED = {1, 3}
 TIMEOUT = {36, -24, 24, 152, 255}
 SURVIVED = {0}
 NO_TESTS = {5, 33}
+NOT_CHECKED = {None}
 
 
 @dataclass(frozen=True)
@@ -199,6 +200,10 @@ def write_config(scratch: Path, targets: tuple[Target, ...], tests: tuple[str, .
         # the same examples for every mutant, no shrinking (tests/conftest.py); no cache files
         'pytest_add_cli_args = ["-p", "no:cacheprovider", "--hypothesis-profile=mutation"]',
         "mutate_only_covered_lines = false",
+        # a mutant that makes the tests 4x slower (CPU time) is a timeout, counted as detected:
+        # mutmut's default (15x) spends most of a run on mutants that loop until a cap
+        "timeout_multiplier = 4.0",
+        "timeout_constant = 2.0",
         "use_git_change_detection = false",
         "",
     ]
@@ -343,7 +348,7 @@ def collect(scratch: Path, targets: tuple[Target, ...]) -> dict[str, Tally]:
                     tally.timeout += 1
                     continue
                 status = ("survived" if code in SURVIVED else "no tests" if code in NO_TESTS
-                          else f"exit {code}")
+                          else "not checked" if code in NOT_CHECKED else f"exit {code}")
                 if code in SURVIVED:
                     tally.survived += 1
                 else:

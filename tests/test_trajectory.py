@@ -106,3 +106,111 @@ def test_vectorised_sampler_matches_per_segment_b_spline_evaluation():
     later = loop.sample(spline.duration + np.array([0.0, 0.7, 1.4]))
     np.testing.assert_allclose(later.position, end + np.outer([0.0, 0.7, 1.4], velocity),
                                atol=1e-9)
+
+
+# --- the file format and its checks, pinned for mutation testing (benchmarks/mutation.py) ------
+
+
+def mixed_loop():
+    """A spline dwelling in POI 'a', then a line back: every field of the format in use."""
+    rng = np.random.default_rng(11)
+    points = rng.normal(size=(8, 3)) * 4
+    spline = SplineSegment(0.0, 5 * 0.4, 0.4, points, poi_id="a")
+    end = spline.evaluate(np.array([spline.duration]), 0)[0]
+    line = LineSegment(spline.duration, 3.0, end, (points[0] - end) / 3.0)
+    return Trajectory(period=spline.duration + 3.0, segments=(spline, line),
+                      dwell={"a": (0.25, 1.5)})
+
+
+def test_the_dictionary_keys_are_the_documented_format():
+    data = mixed_loop().to_dict()
+    assert list(data) == ["format", "version", "period", "segments", "dwell"]
+    assert data["format"] == "ftop.trajectory" and data["version"] == 1
+    assert data["dwell"] == {"a": [0.25, 1.5]}
+    spline, line = data["segments"]
+    assert list(spline) == ["type", "start_time", "duration", "knot_spacing", "control_points",
+                            "poi_id"]
+    assert spline["type"] == "bspline" and spline["poi_id"] == "a"
+    assert list(line) == ["type", "start_time", "duration", "start", "velocity"]
+    assert line["type"] == "line" and line["start_time"] == spline["duration"]
+    no_poi = SplineSegment(0.0, 0.4, 0.4, np.zeros((4, 3))).to_dict()
+    assert "poi_id" not in no_poi
+    json.dumps(data)  # plain floats and lists only
+
+
+def test_a_round_trip_through_json_gives_back_every_segment_exactly():
+    loop = mixed_loop()
+    back = Trajectory.from_dict(json.loads(json.dumps(loop.to_dict())))
+    assert back.period == loop.period and back.dwell == {"a": (0.25, 1.5)}
+    spline, line = back.segments
+    assert isinstance(spline, SplineSegment) and isinstance(line, LineSegment)
+    assert spline.poi_id == "a" and spline.knot_spacing == 0.4
+    np.testing.assert_array_equal(spline.control_points, loop.segments[0].control_points)
+    assert (line.start_time, line.duration) == (loop.segments[1].start_time, 3.0)
+    np.testing.assert_array_equal(line.start, loop.segments[1].start)
+    np.testing.assert_array_equal(line.velocity, loop.segments[1].velocity)
+    t = np.linspace(-1.0, 2 * loop.period, 333)
+    for name in ("position", "velocity", "acceleration", "jerk"):
+        np.testing.assert_array_equal(getattr(back.sample(t), name),
+                                      getattr(loop.sample(t), name))
+    assert Trajectory.from_dict({k: v for k, v in loop.to_dict().items() if k != "dwell"}
+                                ).dwell == {}
+
+
+def test_position_is_the_sampled_position_on_cubic_pieces():
+    loop = mixed_loop()
+    t = np.linspace(0.0, loop.period, 257)
+    np.testing.assert_allclose(loop.position(t), loop.sample(t).position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(loop.position(0.37), loop.sample(0.37).position, atol=1e-12)
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda d: d.update(version=None), r"^trajectory: unsupported format version None \(this "
+                                       r"ftop reads version 1\)$"),
+    (lambda d: d["segments"][1].update(velocity=[1.0, float("nan"), 0.0]),
+     r"^trajectory.segments\[1\].velocity: expected 3 finite numbers$"),
+    (lambda d: d["segments"][1].update(start=[1.0, 2.0, 3.0, 4.0]),
+     r"^trajectory.segments\[1\].start: expected 3 finite numbers$"),
+    (lambda d: d["segments"][0].update(control_points=[[0.0, 0.0, 0.0]] * 3),
+     r"^trajectory.segments\[0\].control_points: expected \(M \+ 3, 3\), M >= 1$"),
+    (lambda d: d["segments"][0].update(control_points=[[0.0, 0.0]] * 8),
+     r"^trajectory.segments\[0\].control_points: expected \(M \+ 3, 3\), M >= 1$"),
+    (lambda d: d["segments"][0].update(control_points=[0.0] * 8),
+     r"^trajectory.segments\[0\].control_points: expected \(M \+ 3, 3\), M >= 1$"),
+    (lambda d: d["segments"][0]["control_points"][2].__setitem__(1, float("inf")),
+     r"^trajectory.segments\[0\].control_points: not finite$"),
+    (lambda d: d["segments"][0].update(knot_spacing=0.0, duration=0.0),
+     r"^trajectory.segments\[0\]: duration != M \* knot_spacing$"),
+    (lambda d: d["segments"][0].update(duration=2.0 + 3e-9),
+     r"^trajectory.segments\[0\]: duration != M \* knot_spacing$"),
+    (lambda d: d["segments"][0].update(type="arc"),
+     r"^trajectory.segments\[0\].type: unknown segment type 'arc'$"),
+    (lambda d: d["segments"][1].pop("velocity"), r"^trajectory: malformed \('velocity'\)$"),
+    (lambda d: d["segments"][1].pop("start_time"), r"^trajectory: malformed \('start_time'\)$"),
+    (lambda d: d["segments"][1].pop("duration"), r"^trajectory: malformed \('duration'\)$"),
+    (lambda d: d["dwell"].update(a=[1.0]), r"^trajectory: malformed \("),
+])
+def test_each_bad_field_is_named(mutate, message):
+    data = json.loads(json.dumps(mixed_loop().to_dict()))
+    mutate(data)
+    with pytest.raises(TrajectoryFormatError, match=message):
+        Trajectory.from_dict(data)
+
+
+def test_not_a_mapping_and_the_smallest_spline():
+    with pytest.raises(TrajectoryFormatError, match="^trajectory: expected a mapping$"):
+        Trajectory.from_dict([1, 2])
+    # M = 1 (4 control points) is the smallest spline; a duration within 1e-9 of M h is M h
+    one = {"format": "ftop.trajectory", "version": 1, "period": 0.5, "segments": [
+        {"type": "bspline", "start_time": 0.0, "duration": 0.5 + 4e-10, "knot_spacing": 0.5,
+         "control_points": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0, 0]]}]}
+    (segment,) = Trajectory.from_dict(one).segments
+    assert segment.control_points.shape == (4, 3) and segment.poi_id is None
+    off = json.loads(json.dumps(one))
+    off["segments"][0]["duration"] = 0.5 + 1.5e-9  # 1e-9 absolute below 1 s
+    with pytest.raises(TrajectoryFormatError, match="duration != M"):
+        Trajectory.from_dict(off)
+    long = json.loads(json.dumps(one))
+    long["period"] = long["segments"][0]["duration"] = 2000.0 + 1e-6  # relative to 2000 s
+    long["segments"][0]["knot_spacing"] = 2000.0
+    assert Trajectory.from_dict(long).period == 2000.0 + 1e-6
