@@ -195,3 +195,47 @@ def test_run_filter_is_the_same_filter():
         state = step.state
         assert history.prior[k].tolist() == step.prior.tolist()
         assert history.posterior[k].tolist() == state.variance.tolist()
+
+
+# --- inputs at the edges, pinned for mutation testing (benchmarks/mutation.py) -----------------
+
+
+def test_unmeasured_values_may_be_anything_and_raise_no_floating_point_error():
+    # None, NaN or inf where nothing was measured; a POI with zero prior has gain 0, and
+    # 0 * (inf - mean) is an invalid operation that must stay silent
+    with np.errstate(all="raise"):
+        mean = update_mean(np.array([1.0, 1.0, 2.0]), np.array([0.0, 3.0, 1.0]),
+                           np.array([1.0, 1.0, 1.0]), np.array([False, True, False]),
+                           [np.inf, 2.0, None])
+    assert mean.tolist() == [1.0, 1.75, 2.0]
+    assert mean.dtype == np.float64
+
+
+def test_integer_inputs_are_filtered_as_numbers():
+    step = kalman_step(KalmanState(np.array([1, 2]), np.array([3, 3])), np.array([1, 1]),
+                       np.array([2, 2]), 1, observed=[True, False], measured=[True, True],
+                       values=[3, 100])
+    assert step.prior.tolist() == [4.0, 4.0]
+    assert step.state.variance.tolist() == [4.0 * 2.0 / 6.0, 4.0]
+    assert step.state.mean.tolist() == [1.0 + 4.0 / 6.0 * 2.0, 2.0]
+    assert update_mean([1, 1], [1, 1], [1, 1], [True, False], [2, 9]).tolist() == [1.5, 1.0]
+    assert update_variance([1, 3], [1, 1], [True, True]).tolist() == [0.5, 0.75]
+
+
+def test_one_sample_is_the_default_and_fractions_of_a_sample_scale_the_noise():
+    state = KalmanState(np.zeros(1), np.array([2.0]))
+    default = kalman_step(state, np.array([0.5]), np.array([1.0]), 4.0, [False])
+    assert default.prior.tolist() == [2.0 + 0.5 / 4.0]
+    half = kalman_step(state, np.array([0.5]), np.array([1.0]), 4.0, [False], samples=0.5)
+    assert half.prior.tolist() == [2.0 + 0.25 / 4.0]
+    assert predict_variance(2.0, 0.5, 4.0).tolist() == 2.0 + 0.5 / 4.0
+
+
+def test_the_new_state_does_not_share_memory_with_the_caller():
+    mean = np.array([1.0, 2.0])
+    step = kalman_step(KalmanState(mean, np.ones(2)), np.ones(2), np.ones(2), 1.0, [True, False])
+    step.state.mean[0] = 99.0
+    assert mean[0] == 1.0
+    without_values = kalman_step(KalmanState(mean, np.ones(2)), np.ones(2), np.ones(2), 1.0,
+                                 [True, True], measured=[True, True])
+    assert without_values.state.mean.tolist() == [1.0, 2.0]  # measured but no values: no move

@@ -248,3 +248,93 @@ def test_worst_phase_bound_matches_a_brute_force_filter_over_phases():
             fewest = min(fewest, int(inside.sum()))
         assert peaks[poi] == pytest.approx(worst, rel=1e-9)
         assert observed[poi] == fewest
+
+
+# --- boundaries of the arguments, pinned for mutation testing (benchmarks/mutation.py) ---------
+
+
+def test_loop_samples_at_its_boundaries():
+    assert loop_samples(1.0, 1.0) == 1  # one sample is a loop
+    assert loop_samples(0.5, 2.0) == 1  # a loop shorter than 1 s
+    assert loop_samples(0.25, 4.0, rounding="up") == 1
+    # the tolerance is relative to the sample count: 5e-10 of 1000 samples is float noise
+    assert loop_samples(1000.0000005, 1.0) == 1000
+    # ... and absolute (1e-9) below one sample: 1.5e-9 off one sample is not
+    with pytest.raises(NonIntegerLoopError, match="not a multiple"):
+        loop_samples(1.0 + 1.5e-9, 1.0)
+    assert loop_samples(1.0 + 1.5e-9, 1.0, rounding="up") == 2
+    assert loop_samples(1.0 + 0.5e-9, 1.0) == 1
+    with pytest.raises(ValueError, match=r"^a loop needs at least one sample, got 1e-10$"):
+        loop_samples(1e-10, 1.0)
+
+
+@pytest.mark.parametrize("loop_time, sampling_rate, message", [
+    (0.0, 1.0, r"^loop time must be a finite number > 0 s, got 0\.0$"),
+    (-2.0, 1.0, r"^loop time must be a finite number > 0 s, got -2\.0$"),
+    (float("inf"), 1.0, r"^loop time must be a finite number > 0 s, got inf$"),
+    (float("nan"), 1.0, r"^loop time must be a finite number > 0 s, got nan$"),
+    (10.0, 0.0, r"^sampling rate must be a finite number > 0 Hz, got 0\.0$"),
+    (10.0, float("inf"), r"^sampling rate must be a finite number > 0 Hz, got inf$"),
+    (10.0, -1.0, r"^sampling rate must be a finite number > 0 Hz, got -1\.0$"),
+])
+def test_loop_samples_names_the_bad_argument(loop_time, sampling_rate, message):
+    with pytest.raises(ValueError, match=message):
+        loop_samples(loop_time, sampling_rate)
+
+
+def test_loop_samples_names_a_bad_rounding():
+    with pytest.raises(ValueError, match=r"^rounding must be 'exact' or 'up', got 'nearest'$"):
+        loop_samples(10.0, 1.0, rounding="nearest")
+
+
+def test_stationary_posterior_is_the_limit_of_observing_every_sample():
+    """Against the filter itself, observed at every sample until it stops changing."""
+    w, v = np.array([0.7, 0.05, 3.0]), np.array([40.0, 2.0, 0.5])
+    for fs in (0.5, 1.0, 5.0):
+        posterior = 100.0 * w
+        for _ in range(20000):
+            prior = posterior + w / fs
+            posterior = prior * v / (prior + v)
+        np.testing.assert_allclose(stationary_posterior(w, v, fs), posterior, rtol=1e-12)
+        # every finite block of observations ends above it
+        for d in (1, 3, 30):
+            block_end = steady_state_peak(w, v, fs, d, d)  # K = d: observed every sample
+            assert np.all(block_end >= stationary_posterior(w, v, fs) + w / fs - 1e-12)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(process_noise=0.0), "process noise w must be finite and > 0"),
+    (dict(measurement_noise=-1.0), "measurement noise v must be finite and > 0"),
+])
+def test_stationary_posterior_names_the_bad_argument(kwargs, message):
+    args = dict(process_noise=0.5, measurement_noise=40.0, sampling_rate=1.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        stationary_posterior(**args)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(process_noise=0.0), r"^process noise w must be finite and > 0, got 0\.0$"),
+    (dict(process_noise=float("inf")), "process noise w must be finite and > 0"),
+    (dict(measurement_noise=float("nan")), "measurement noise v must be finite and > 0"),
+    (dict(observations=0), r"^observations d must be >= 1, got 0$"),
+    (dict(observations=1.5), r"^observations d must be whole numbers, got 1\.5$"),
+    (dict(observations="3"), r"^observations d must be whole numbers, got '3'$"),
+    (dict(observations=101), "observations d must not exceed loop samples K"),
+    (dict(loop_samples=0), r"^loop samples K must be >= 1, got 0$"),
+    (dict(loop_samples=float("inf")), "loop samples K must be whole numbers"),
+    (dict(sampling_rate=0.0), r"^sampling rate must be finite and > 0 Hz, got 0\.0$"),
+    (dict(sampling_rate=float("nan")), "sampling rate must be finite and > 0 Hz"),
+])
+def test_steady_state_peak_names_the_bad_argument(kwargs, message):
+    args = dict(process_noise=0.5, measurement_noise=40.0, sampling_rate=1.0, loop_samples=100,
+                observations=1)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        steady_state_peak(**args)
+
+
+def test_whole_numbers_given_as_floats_are_counts():
+    exact = steady_state_peak(0.5, 40.0, 1.0, 100, 3)
+    assert steady_state_peak(0.5, 40.0, 1.0, 100.0, 3.0) == exact
+    assert steady_state_peak(0.5, 40.0, 1.0, np.uint8(100), np.int16(3)) == exact
