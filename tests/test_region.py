@@ -359,3 +359,134 @@ def test_quick_check_allows_a_region_that_the_socp_solves():
                     np.array([0.0, 10.0]), np.array([0.0, 16.0]))
     assert dwell_impossible_reason(region, Limits(16.0, 17.3), 1.0) is None
     assert shortest_feasible_dwell(region, Limits(16.0, 17.3), 1.0).solution.feasible
+
+
+# --- the feasibility bounds against brute force, pinned for mutation testing -------------------
+
+
+def integrate_braking(speed, a_max, j_max, duration=None):
+    """Hardest braking from zero acceleration, a(t) = max(-j t, -a_max), integrated with the
+    midpoint rule in 20000 steps: (distance until stopped or ``duration``, time to stop)."""
+    dt = (speed / a_max + (0.0 if j_max is None else a_max / j_max)) / 20000
+    t = x = 0.0
+    v = speed
+    while v > 0.0 and (duration is None or t < duration):
+        step = dt if duration is None else min(dt, duration - t)
+        mid = t + 0.5 * step
+        a = a_max if j_max is None else min(j_max * mid, a_max)
+        if v - a * step < 0.0:  # stops inside this step
+            step = v / a
+        x += v * step - 0.5 * a * step * step
+        v -= a * step
+        t += step
+    return x, t
+
+
+@pytest.mark.parametrize("speed, a_max, j_max", [
+    (6.0, 5.0, 0.5),  # stops during the jerk ramp (s < a^2 / j)
+    (60.0, 5.0, 0.5),  # ramps to a_max
+    (3.0, 2.0, None), (16.0, 17.3, 1000.0), (16.0, 17.3, 30.0),
+    (50.0, 100.0, 400.0),  # exactly at s = a^2 / j: the two profiles meet
+])
+def test_stopping_distance_and_time_against_integration(speed, a_max, j_max):
+    from ftop_core.planning.region import stopping
+
+    distance, duration = stopping(speed, Limits(20.0, a_max, j_max))
+    # the time-optimal stop ramps up and down symmetrically: speed T / 2, against the
+    # one-sided ramp integrated here, which stops in the same time with the same impulse
+    x, t = integrate_braking(speed, a_max, j_max)
+    if j_max is None:
+        assert duration == pytest.approx(t, rel=1e-6)
+        assert distance == pytest.approx(x, rel=1e-6)
+    else:
+        # symmetric profile: the same speed lost in time T, average speed exactly s / 2
+        assert distance == pytest.approx(0.5 * speed * duration, rel=1e-15)
+        ramp_up_only_stop = t  # ramp to the cap and hold it: slower than ramp up and down
+        assert duration >= ramp_up_only_stop - 1e-4
+        peak = min(a_max, j_max * duration / 2.0)
+        lost = peak * duration - (peak * peak / j_max)  # trapezoid (or triangle) area
+        assert lost == pytest.approx(speed, rel=1e-9)
+
+
+@pytest.mark.parametrize("speed, a_max, j_max, duration", [
+    (6.0, 5.0, 0.5, 1.0), (6.0, 5.0, 0.5, 3.0), (6.0, 5.0, 0.5, 30.0),  # within / past ramp
+    (60.0, 5.0, 0.5, 5.0), (60.0, 5.0, 0.5, 10.0), (60.0, 5.0, 0.5, 14.0),
+    (60.0, 5.0, 0.5, 40.0),  # stops after the ramp
+    (3.0, 2.0, None, 0.5), (3.0, 2.0, None, 1.5), (3.0, 2.0, None, 9.0),
+    (16.0, 17.3, 30.0, 0.2), (16.0, 17.3, 30.0, 2.0),
+])
+def test_hardest_braking_distance_against_integration(speed, a_max, j_max, duration):
+    from ftop_core.planning.region import _hardest_braking_distance
+
+    x, _ = integrate_braking(speed, a_max, j_max, duration)
+    assert _hardest_braking_distance(speed, Limits(20.0, a_max, j_max), duration) == (
+        pytest.approx(x, rel=1e-6, abs=1e-8))
+
+
+def test_duration_lower_bound_is_the_largest_of_its_three_terms():
+    region = Region(1, [0.0, 0.0], 10.0, [-10.0, 0.0], [4.0, 0.0], [10.0, 0.0], [4.0, 0.0])
+    limits = Limits(5.0, 2.0)
+    assert duration_lower_bound(region, limits) == 20.0 / 5.0  # crossing at v_max
+    assert duration_lower_bound(region, limits, t_min=7.5) == 7.5
+    turn = Region(1, [0.0, 0.0], 10.0, [-10.0, 0.0], [4.0, 0.0], [-10.0, 1.0], [-4.0, 0.0])
+    assert duration_lower_bound(turn, limits) == 8.0 / 2.0  # reversing 8 m/s at a_max
+    assert duration_lower_bound(turn, Limits(0.01, 2.0)) == pytest.approx(1.0 / 0.01)
+
+
+def test_limits_and_regions_refuse_what_is_not_positive_or_finite():
+    for v_max, a_max, j_max, name in ((0.0, 1.0, None, "v_max"), (1.0, 0.0, None, "a_max"),
+                                      (float("nan"), 1.0, None, "v_max"),
+                                      (1.0, -2.0, None, "a_max"), (1.0, 1.0, 0.0, "j_max"),
+                                      (1.0, 1.0, float("nan"), "j_max")):
+        with pytest.raises(ValueError, match=f"^{name} must be positive"):
+            Limits(v_max, a_max, j_max)
+    assert Limits(1e-9, 1e-9, 1e-9).j_max == 1e-9 and Limits(1.0, 1.0).j_max is None
+    good = dict(poi_id=1, centre=[0, 0], radius=1.0, p_in=[0, 0], v_in=[0, 0], p_out=[0, 0],
+                v_out=[0, 0])
+    region = Region(**good)
+    assert region.centre.dtype == np.float64 and region.v_out.shape == (2,)
+    for name in ("centre", "p_in", "v_in", "p_out", "v_out"):
+        for bad in ([0.0, float("inf")], [0.0, 1.0, 2.0]):
+            with pytest.raises(ValueError, match=f"^{name} must be a finite 2-vector, got "):
+                Region(**dict(good, **{name: bad}))
+    for radius in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="^radius must be positive$"):
+            Region(**dict(good, radius=radius))
+    assert Region(**dict(good, centre=[[3.0], [4.0]])).centre.tolist() == [3.0, 4.0]
+
+
+def test_boundary_control_points_on_every_axis():
+    from ftop_core.planning.region import boundary_control_points
+
+    region = Region(1, [0.0, 0.0], 10.0, [1.0, -2.0], [3.0, -4.0], [-5.0, 6.0], [-7.0, 8.0])
+    first, last = boundary_control_points(region, 0.5)
+    assert first.tolist() == [[-0.5, 0.0], [1.0, -2.0], [2.5, -4.0]]
+    assert last.tolist() == [[-1.5, 2.0], [-5.0, 6.0], [-8.5, 10.0]]
+
+
+def test_knot_count_at_its_boundaries():
+    assert knot_count(0.8) == 8 and knot_count(0.8000001) == 9  # ceil, past a float crumb
+    assert knot_count(0.8 + 1e-12) == 8
+    assert knot_count(1.45) == 16  # 15 rounds up the ladder
+    assert knot_count(20.0) == 200 and knot_count(30.0) == 200
+    assert knot_count(3.0, knot_spacing=0.5) == 8  # m_min
+    assert knot_count(3.0, knot_spacing=0.01, m_max=250) == 250  # above the ladder
+    assert knot_count(2.5, knot_spacing=0.01, m_max=250) == 250
+    assert knot_count(1.0, knot_spacing=0.1, m_min=4) == 10
+    assert knot_count(0.5, m_min=4) == 8  # 5 is on no rung: the next one
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="^duration must be positive$"):
+            knot_count(bad)
+
+
+def test_needs_hover_at_its_boundary():
+    from ftop_core.planning.region import HOVER_INTERVALS, needs_hover
+
+    region = Region(1, [0.0, 0.0], 2.0, [-2.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.5, 0.0])
+    edge = HOVER_INTERVALS * 2.0 / 1.0  # the faster end, 1 m/s
+    assert not needs_hover(region, edge)
+    assert needs_hover(region, edge * (1 + 1e-12))
+    still = Region(1, [0.0, 0.0], 2.0, [-2.0, 0.0], [0.0, 0.0], [2.0, 0.0], [0.0, 0.0])
+    assert not needs_hover(still, 1e9)
+    exit_only = Region(1, [0.0, 0.0], 2.0, [-2.0, 0.0], [0.0, 0.0], [2.0, 0.0], [0.0, 3.0])
+    assert needs_hover(exit_only, HOVER_INTERVALS)
