@@ -1,0 +1,141 @@
+"""The flight state machine's safety timeouts one tick before and after, on both autopilots.
+
+Same stand-in vehicle and stepping harness as test_mavlink_flight.py (time is an argument, no
+I/O): the position gap ridden out up to ``state_timeout`` and not a tick longer, a stale
+trajectory held and rejoined, the link lost and back, a pilot's mode change, the on-exit
+timeout, a replan that arrives after its switch time. (Kept apart from test_mavlink_flight.py,
+which the flight module's current changes touch.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_mavlink_flight import DT, Run, StandIn, phase_is, square_loop
+
+from ftop_core.mavlink.autopilot import ARDUPILOT, PX4
+
+FLAVOURS = pytest.mark.parametrize("flavour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+
+
+def tracking(flavour, **config) -> Run:
+    run = Run(StandIn(flavour), square_loop(), auto_start=True, **config)
+    run.until(phase_is("tracking"), 120.0, "tracking")
+    return run
+
+
+@FLAVOURS
+def test_a_position_gap_of_exactly_the_timeout_is_ridden_out_a_bit_more_is_not(flavour):
+    run = tracking(flavour, state_timeout=1.0)
+    for age in (1.0 - DT, 1.0):
+        run.vehicle.position_age = age
+        step = run.step(fresh=False)
+        assert step.setpoint is not None and step.status.phase == "tracking", age
+    run.vehicle.position_age = 1.0 + 1e-9
+    step = run.step(fresh=False)
+    assert step.setpoint is None and step.status.phase == "waiting"
+    assert step.status.message == "waiting for a fresh vehicle state"
+    # fresh again: joined again from where the vehicle is, never a jump onto the trajectory
+    run.vehicle.position_age = 0.0
+    step = run.step()
+    assert step.status.phase == "joining"
+    assert np.linalg.norm(step.setpoint.position - run.vehicle.position) < 1e-6
+
+
+@FLAVOURS
+def test_a_stale_position_is_not_ridden_out_before_flying(flavour):
+    run = Run(StandIn(flavour), square_loop(), auto_start=True)
+    run.vehicle.position_age = 0.1
+    run.for_seconds(2.0, fresh=False)
+    assert not run.commands() and not run.setpoints()
+    assert run.steps[-1][1].status.phase == "waiting"
+    assert run.steps[-1][1].status.message == "waiting for a fresh vehicle state"
+
+
+@FLAVOURS
+def test_the_first_stale_tick_holds_and_the_first_fresh_one_rejoins(flavour):
+    run = tracking(flavour)
+    run.stale = True
+    step = run.step()
+    assert step.status.phase == "holding"
+    assert step.status.message == "holding position: the trajectory is stale"
+    assert step.setpoint is not None  # braking from the setpoint, never silence
+    run.for_seconds(3.0)
+    assert all(s.status.phase == "holding" for _, s in run.steps[-10:])
+    run.stale = False
+    step = run.step()
+    assert step.status.phase == "joining" and step.approach is not None
+
+
+@FLAVOURS
+def test_the_first_tick_without_the_link_sends_nothing(flavour):
+    run = tracking(flavour)
+    run.vehicle.link = False
+    step = run.step()
+    assert step.setpoint is None and not step.commands
+    assert step.status.phase == "waiting"
+    assert step.status.message == "MAVLink link lost (phase was tracking); reconnecting"
+    step = run.step()
+    assert step.status.message == "MAVLink link lost (phase was waiting); reconnecting"
+    run.vehicle.link, run.vehicle.session = True, 2
+    assert run.step(fresh=False).setpoint is None  # back, but no position newer than that
+    step = run.step()
+    assert step.status.phase == "joining" and step.setpoint is not None
+
+
+@FLAVOURS
+def test_the_first_tick_of_a_pilots_mode_stops_commanding(flavour):
+    run = tracking(flavour)
+    run.vehicle.custom_mode = 5 if flavour is ARDUPILOT else (3 << 16) | (4 << 24)  # LOITER
+    step = run.step()
+    assert step.status.phase == "pilot" and not step.commands
+    assert step.setpoint is None or flavour is PX4  # PX4's idle stream, not the trajectory
+    if step.setpoint is not None:
+        assert np.allclose(step.setpoint.velocity, 0.0)
+        assert np.allclose(step.setpoint.position, run.vehicle.position)
+    assert "not by ftop" in step.status.message
+
+
+@FLAVOURS
+def test_a_disarmed_vehicle_is_no_longer_commanded(flavour):
+    run = tracking(flavour)
+    run.vehicle.armed = False
+    step = run.step()
+    assert step.status.phase != "tracking" and not step.commands
+    assert step.setpoint is None or np.allclose(step.setpoint.velocity, 0.0)
+
+
+def test_the_exit_is_given_up_one_tick_after_its_timeout():
+    run = tracking(ARDUPILOT, exit_timeout=2.0)
+    run.controller.request_exit("land")
+    refused = []
+    run.vehicle.command = lambda now, command: refused.append(now) or 4  # LAND refused
+    run.until(lambda s: s.status.phase == "exiting", 1.0, "exiting")
+    started = run.now - DT  # the step that began the exit
+    while run.now < started + 2.0 - DT / 2:  # up to one tick before the timeout
+        run.step()
+        assert not run.controller.exit_status().done, run.now
+    run.step()  # at the timeout (float times: either side of it)
+    run.step()  # one tick after
+    status = run.controller.exit_status()
+    assert status.done and not status.confirmed
+    assert status.message == "on_exit land: not confirmed within 2 s"
+    # LAND requested at once, then every retry_s (2 s)
+    assert refused == [pytest.approx(started), pytest.approx(started + 2.0)]
+
+
+def test_a_replan_late_by_two_periods_is_switched_to_a_later_one_is_joined():
+    on_time = tracking(ARDUPILOT)
+    start = on_time.now
+    on_time.now = round(start + 2.0 * DT, 10)  # received exactly two periods after its start
+    on_time.add(square_loop(altitude=12.0), start=start)
+    step = on_time.step()
+    assert step.status.phase == "tracking"
+    assert step.setpoint.position[2] == pytest.approx(12.0)
+    late = tracking(ARDUPILOT)
+    start = late.now
+    late.now = round(start + 2.0 * DT + 0.001, 10)
+    late.add(square_loop(altitude=12.0), start=start)
+    step = late.step()
+    assert step.status.phase == "joining"
+    assert step.setpoint.position[2] == pytest.approx(10.0, abs=0.01)  # no jump
