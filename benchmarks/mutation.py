@@ -104,6 +104,7 @@ TESTS = (
     "tests/test_region.py",
     "tests/test_trajectory.py",
     "tests/test_planner_settings.py",
+    "tests/test_planner_limit_boundaries.py",
     "tests/test_tracker_settings.py",
 )
 
