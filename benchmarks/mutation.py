@@ -130,7 +130,7 @@ class Probe:
 PROBES = (
     Probe("check_limits accepts 5 % above the limit (issue 22)", "ftop_core/mavlink/limits.py",
           "limit * (1.0 + TOLERANCE)", "limit * (1.05 + TOLERANCE)",
-          ("tests/test_mavlink_limits.py",)),
+          ("tests/test_mavlink_limits.py", "tests/test_limit_boundaries.py")),
     Probe("ENU -> NED yaw with the wrong sign", "ftop_core/mavlink/frames.py",
           "return wrap_angle(math.pi / 2.0 - float(yaw_enu))",
           "return wrap_angle(float(yaw_enu) - math.pi / 2.0)", ("tests/test_mavlink_frames.py",)),
@@ -146,6 +146,8 @@ PROBES = (
 
 @dataclass
 class Mutant:
+    """One mutant that no test killed: where it is, what it changes, why it may be left."""
+
     key: str
     target: Target
     status: str
@@ -158,6 +160,8 @@ class Mutant:
 
 @dataclass
 class Tally:
+    """Counts of one module's mutants by outcome, and its survivors."""
+
     mutants: int = 0
     killed: int = 0
     timeout: int = 0
@@ -168,10 +172,12 @@ class Tally:
 
     @property
     def detected(self) -> int:
+        """Killed or timed out."""
         return self.killed + self.timeout
 
     @property
     def rate(self) -> float:
+        """Share of the mutants detected."""
         return self.detected / self.mutants if self.mutants else 1.0
 
 
@@ -180,7 +186,7 @@ def module_of(path: str) -> str:
 
 
 def mangled(function: str) -> str:
-    """mutmut's name of a function (``x_name``) or method (``xǁClassǁname``), globs kept."""
+    """The mutmut name of a function (``x_name``) or method (``xǁClassǁname``), globs kept."""
     if "." in function:
         cls, name = function.split(".", 1)
         return f"x\u01c1{cls}\u01c1{name}"
@@ -453,6 +459,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="mutants tested at once (default: the number of cores)")
     parser.add_argument("--scratch", type=Path, default=ROOT / ".venv" / ".mutation")
     parser.add_argument("--no-probes", action="store_true", help="skip the deliberate bugs")
+    parser.add_argument("--probes-only", action="store_true",
+                        help="only the deliberate bugs (a minute), no mutation run")
     parser.add_argument("--report-only", action="store_true",
                         help="print the results of the last run in --scratch again")
     parser.add_argument("--check", action="store_true",
@@ -465,6 +473,9 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             parser.error(f"unknown target(s): {', '.join(sorted(unknown))}")
         targets = tuple(t for t in TARGETS if t.name in names)
+    if args.probes_only:
+        args.scratch.mkdir(parents=True, exist_ok=True)
+        return 0 if run_probes(args.scratch) or not args.check else 1
     start = time.monotonic()
     if not args.report_only:
         prepare_scratch(args.scratch)

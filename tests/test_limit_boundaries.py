@@ -114,7 +114,8 @@ def test_the_tolerance_is_one_part_per_million():
     assert TOLERANCE == 1e-6
 
 
-@pytest.mark.parametrize("autopilot, parameters", [(ARDUPILOT, ARDUPILOT_NEW), (PX4, PX4_PARAMETERS)])
+@pytest.mark.parametrize("autopilot, parameters",
+                         [(ARDUPILOT, ARDUPILOT_NEW), (PX4, PX4_PARAMETERS)])
 def test_acceleration_above_both_the_acceleration_and_the_lean_limit_names_both(autopilot,
                                                                                 parameters):
     limits = vehicle_limits_from_parameters(autopilot, parameters)
@@ -123,7 +124,8 @@ def test_acceleration_above_both_the_acceleration_and_the_lean_limit_names_both(
     assert quantities == ["acceleration", "lean"]
 
 
-@pytest.mark.parametrize("autopilot, parameters", [(ARDUPILOT, ARDUPILOT_NEW), (PX4, PX4_PARAMETERS)])
+@pytest.mark.parametrize("autopilot, parameters",
+                         [(ARDUPILOT, ARDUPILOT_NEW), (PX4, PX4_PARAMETERS)])
 def test_every_quantity_above_is_reported_in_order(autopilot, parameters):
     limits = vehicle_limits_from_parameters(autopilot, parameters)
     usage = TrajectoryUsage(limits.v_max * 1.1, 100.0, limits.j_max * 1.1)

@@ -154,8 +154,11 @@ def test_yaw_rates_of_either_sign():
 
 
 def test_quaternion_of_every_rotation_against_scipy():
-    """Random rotations (all four branches of the conversion), half turns about each axis and
-    the identity, against scipy's quaternion with w >= 0."""
+    """Against scipy's quaternion with w >= 0.
+
+    Random rotations (all four branches of the conversion), half turns about each axis and the
+    identity.
+    """
     from scipy.spatial.transform import Rotation
 
     from ftop_core.mavlink.frames import quaternion_from_rotation

@@ -365,8 +365,11 @@ def test_quick_check_allows_a_region_that_the_socp_solves():
 
 
 def integrate_braking(speed, a_max, j_max, duration=None):
-    """Hardest braking from zero acceleration, a(t) = max(-j t, -a_max), integrated with the
-    midpoint rule in 20000 steps: (distance until stopped or ``duration``, time to stop)."""
+    """(distance until stopped or ``duration``, time to stop) of the hardest braking.
+
+    From zero acceleration, a(t) = max(-j t, -a_max), integrated with the midpoint rule in
+    20000 steps.
+    """
     dt = (speed / a_max + (0.0 if j_max is None else a_max / j_max)) / 20000
     t = x = 0.0
     v = speed
