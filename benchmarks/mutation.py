@@ -375,6 +375,23 @@ def collect(scratch: Path, targets: tuple[Target, ...]) -> dict[str, Tally]:
         os.chdir(cwd)
 
 
+def reached_functions(scratch: Path, targets: tuple[Target, ...]) -> tuple[int, int]:
+    """(functions with mutants that the tests called through the mutated copy, all of them).
+
+    From mutmut's recorded run: each call of a mutated function goes through its switch in
+    ``mutants/``, which records the calling test; the installed package has no switches.
+    """
+    stats = json.loads((scratch / "mutants" / "mutmut-stats.json").read_text())
+    called = {name for name, tests in stats["tests_by_mangled_function_name"].items() if tests}
+    functions: set[str] = set()
+    for target in targets:
+        meta = json.loads((scratch / "mutants" / (target.path + ".meta")).read_text())
+        globs = mutant_globs(target)
+        functions |= {key.rsplit("__mutmut_", 1)[0] for key in meta["exit_code_by_key"]
+                      if any(fnmatch.fnmatchcase(key, g) for g in globs)}
+    return len(functions & called), len(functions)
+
+
 def _natural(key: str) -> tuple:
     return tuple(int(p) if p.isdigit() else p for p in re.split(r"(\d+)", key))
 
@@ -487,6 +504,9 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.monotonic() - start
     tallies = collect(args.scratch, targets)
     ok = report(tallies, targets, elapsed)
+    reached, functions = reached_functions(args.scratch, targets)
+    print(f"functions called by the tests through the mutated copy: {reached} of {functions} "
+          "(mutmut's forced-fail run also failed the tests: they import the copy)")
     if not args.no_probes and not args.report_only:
         ok &= run_probes(args.scratch)
     return 1 if args.check and not ok else 0

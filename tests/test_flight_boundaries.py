@@ -139,3 +139,47 @@ def test_a_replan_late_by_two_periods_is_switched_to_a_later_one_is_joined():
     step = late.step()
     assert step.status.phase == "joining"
     assert step.setpoint.position[2] == pytest.approx(10.0, abs=0.01)  # no jump
+
+
+GIVE_UPS = pytest.mark.parametrize("vehicle, config, reason", [
+    (dict(), dict(max_mode_requests=2), "GUIDED not taken after 2 requests"),
+    (dict(arm_rejections=100), dict(max_arm_requests=3), "arming refused 3 times"),
+    (dict(takeoff_fails=100), dict(max_takeoff_attempts=2), "take-off failed 2 times"),
+], ids=["mode", "arm", "takeoff"])
+
+
+def giving_up(vehicle, config):
+    stand_in = StandIn(ARDUPILOT, **vehicle)
+    if "max_mode_requests" in config:  # GUIDED accepted but never taken
+        def ignore_mode(now, command, original=stand_in.command):
+            if command.command != 176:
+                return original(now, command)
+            stand_in.commands.append((now, command.command, command.params))
+            return 0
+        stand_in.command = ignore_mode
+    run = Run(stand_in, square_loop(), auto_start=True, **config)
+    step = run.until(lambda s: "gave up" in s.status.message, 120.0, "giving up")
+    return run, step
+
+
+@GIVE_UPS
+def test_auto_start_gives_up_at_its_last_attempt(vehicle, config, reason):
+    run, step = giving_up(vehicle, config)
+    assert step.status.phase == "waiting"
+    assert step.status.message == step.status.last_error == f"auto_start gave up: {reason}"
+    command = {"mode": 176, "arm": 400, "takeoff": 22}[
+        "mode" if "max_mode_requests" in config else
+        "arm" if "max_arm_requests" in config else "takeoff"]
+    attempts = next(iter(config.values()))
+    assert len(run.commands(command)) == attempts
+
+
+@GIVE_UPS
+@pytest.mark.xfail(strict=True, reason="flight.py: after 'auto_start gave up' the next tick "
+                   "starts the take-off sequence again (phase waiting + auto_start + a "
+                   "trajectory), so the max_* limits bound one round, not the requests")
+def test_auto_start_stays_given_up(vehicle, config, reason):
+    run, _ = giving_up(vehicle, config)
+    given_up = run.now
+    run.for_seconds(10.0)
+    assert not run.commands(since=given_up)

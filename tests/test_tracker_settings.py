@@ -82,8 +82,9 @@ def test_choices_accept_exactly_their_names(name, good, bad):
     for value in good:
         settings_from_parameters(defaults(**{name: value}))
     for value in bad:
-        with pytest.raises(ValueError, match=f"^{name}: {value!r} is not one of "):
+        with pytest.raises(ValueError) as error:
             settings_from_parameters(defaults(**{name: value}))
+        assert str(error.value) == f"{name}: {value!r} is not one of {', '.join(good)}"
 
 
 def test_the_mavlink_url_is_checked_and_the_error_names_it():

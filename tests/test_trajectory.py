@@ -214,3 +214,16 @@ def test_not_a_mapping_and_the_smallest_spline():
     long["period"] = long["segments"][0]["duration"] = 2000.0 + 1e-6  # relative to 2000 s
     long["segments"][0]["knot_spacing"] = 2000.0
     assert Trajectory.from_dict(long).period == 2000.0 + 1e-6
+
+
+def test_segment_index_and_line_evaluation():
+    loop = square_loop()  # 4 lines of 5 s
+    index, local = loop.segment_index(np.array([0.0, 4.999, 5.0, 12.5, 19.999, 20.0, -2.5]))
+    assert index.tolist() == [0, 0, 1, 2, 3, 0, 3]
+    np.testing.assert_allclose(local, [0.0, 4.999, 0.0, 2.5, 4.999, 0.0, 2.5], atol=1e-12)
+    line = loop.segments[1]  # from (10, 0, 5) north at 2 m/s
+    t = np.array([0.0, 1.5, 5.0])
+    assert line.evaluate(t, 0).tolist() == [[10.0, 0.0, 5.0], [10.0, 3.0, 5.0], [10.0, 10.0, 5.0]]
+    assert line.evaluate(t, 1).tolist() == [[0.0, 2.0, 0.0]] * 3
+    for derivative in (2, 3):
+        assert line.evaluate(t, derivative).tolist() == [[0.0, 0.0, 0.0]] * 3
