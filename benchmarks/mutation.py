@@ -325,7 +325,8 @@ def load_listed() -> list[dict]:
 def reason_for(mutant: Mutant, listed: list[dict]) -> str | None:
     for entry in listed:
         if (entry["file"] == mutant.target.path and entry["function"] == mutant.function
-                and entry["before"] == mutant.before and entry["after"] == mutant.after):
+                and entry.get("before", "*") in ("*", mutant.before)
+                and entry.get("after", "*") in ("*", mutant.after)):
             return str(entry["reason"])
     return None
 

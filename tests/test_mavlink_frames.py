@@ -165,6 +165,16 @@ def test_quaternion_of_every_rotation_against_scipy():
 
     matrices = list(Rotation.random(400, random_state=7).as_matrix())
     matrices += [np.diag(d) for d in ([1, -1, -1], [-1, 1, -1], [-1, -1, 1], [1, 1, 1])]
+    # half turns about the diagonals (two components zero), turns by 120 degrees about
+    # (1, 1, 1) (trace 0), and just short of half turns about every axis
+    for axis in ([1, 1, 0], [1, 0, 1], [0, 1, 1], [1, -1, 0], [0, 1, -1], [1, 1, 1]):
+        matrices.append(Rotation.from_rotvec(np.pi * np.array(axis) / np.linalg.norm(axis))
+                        .as_matrix())
+    matrices += [np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+                 np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])]
+    for axis in np.eye(3):
+        for angle in (np.pi - 1e-6, -(np.pi - 1e-6), 2 * np.pi / 3):
+            matrices.append(Rotation.from_rotvec(angle * axis).as_matrix())
     branches = set()
     for matrix in matrices:
         q = np.array(quaternion_from_rotation(matrix))

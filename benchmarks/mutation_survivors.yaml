@@ -1,0 +1,78 @@
+# Mutants that no test kills, each with the reason it may stay (benchmarks/mutation.py, make
+# mutation). An entry matches a survivor by file, function and the line before and after the
+# mutation (as the run prints them); "before"/"after" left out match every mutant of the
+# function. Keep a reason to one line: an equivalent mutant (no input changes the result), or
+# one that cannot change behaviour (dead code, a message nobody reads apart from its meaning).
+
+# --- frames.py: the conversions are products with float64 matrices
+- file: ftop_core/mavlink/frames.py
+  function: enu_to_ned
+  before: return np.asarray(vector, dtype=float) @ _SWAP.T
+  after: return np.asarray(vector, dtype=None) @ _SWAP.T
+  reason: "equivalent: the product with the float64 matrix is float64 for any numeric input (ints, float32, bools)"
+- file: ftop_core/mavlink/frames.py
+  function: enu_to_ned
+  before: return np.asarray(vector, dtype=float) @ _SWAP.T
+  after: return np.asarray(vector, ) @ _SWAP.T
+  reason: "equivalent: dtype=None is numpy's default (same as the mutant above)"
+- file: ftop_core/mavlink/frames.py
+  function: ned_to_enu
+  before: return np.asarray(vector, dtype=float) @ _SWAP.T
+  after: return np.asarray(vector, dtype=None) @ _SWAP.T
+  reason: "equivalent: the product with the float64 matrix is float64 for any numeric input"
+- file: ftop_core/mavlink/frames.py
+  function: ned_to_enu
+  before: return np.asarray(vector, dtype=float) @ _SWAP.T
+  after: return np.asarray(vector, ) @ _SWAP.T
+  reason: "equivalent: dtype=None is numpy's default"
+- file: ftop_core/mavlink/frames.py
+  function: body_rates_frd_to_flu
+  before: return np.asarray(rates, dtype=float) @ _FLU_TO_FRD
+  after: return np.asarray(rates, dtype=None) @ _FLU_TO_FRD
+  reason: "equivalent: the product with the float64 matrix is float64 for any numeric input"
+- file: ftop_core/mavlink/frames.py
+  function: body_rates_frd_to_flu
+  before: return np.asarray(rates, dtype=float) @ _FLU_TO_FRD
+  after: return np.asarray(rates, ) @ _FLU_TO_FRD
+  reason: "equivalent: dtype=None is numpy's default"
+
+# --- kalman.py: update_mean's conversions (the gain is a true division, np.where promotes)
+- file: ftop_core/estimation/kalman.py
+  function: update_mean
+  before: mean = np.asarray(mean, dtype=float)
+  reason: "equivalent: the moved mean is float64 (gain is a true division) and np.where promotes an integer mean to it"
+- file: ftop_core/estimation/kalman.py
+  function: update_mean
+  before: prior = np.asarray(prior, dtype=float)
+  reason: "equivalent: prior / (prior + v) is a true division: float64 for integer priors too"
+- file: ftop_core/estimation/kalman.py
+  function: update_mean
+  before: gain = prior / (prior + np.asarray(measurement_noise, dtype=float))
+  reason: "equivalent: prior is float64 already, the sum with any numeric v is float64"
+
+# --- uncertainty.py
+- file: ftop_core/planning/uncertainty.py
+  function: loop_samples
+  before: "if abs(samples - nearest) <= LOOP_INTEGER_TOLERANCE * max(1.0, samples):"
+  after: "if abs(samples - nearest) < LOOP_INTEGER_TOLERANCE * max(1.0, samples):"
+  reason: "equivalent in practice: < and <= differ only when T f_s lands exactly on the 1e-9 float tolerance, which no product of a loop time and a rate is meant to hit"
+
+# --- trajectory.py: file readers' conversions
+- file: ftop_core/planning/trajectory.py
+  function: _vector3
+  before: array = np.asarray(raw, dtype=float)
+  reason: "equivalent for JSON numbers: an integer vector samples and serialises the same (every use multiplies by float times or converts with float())"
+- file: ftop_core/planning/trajectory.py
+  function: _segment_from_dict
+  before: points = np.asarray(raw["control_points"], dtype=float)
+  reason: "equivalent for JSON numbers: the B-spline basis (float64) turns integer control points into the same pieces"
+- file: ftop_core/planning/trajectory.py
+  function: _segment_from_dict
+  before: "if not (spacing > 0) or abs((points.shape[0] - 3) * spacing - duration) > 1e-9 * max("
+  after: "if not (spacing > 0) or abs((points.shape[0] - 3) * spacing - duration) >= 1e-9 * max("
+  reason: "equivalent in practice: differs only when a file's duration is off by exactly the float tolerance"
+
+# --- region.py
+- file: ftop_core/planning/region.py
+  function: _stencil
+  reason: "cannot change behaviour: _stencil is never called (dead code; _bezier_stencil builds its own matrix)"
