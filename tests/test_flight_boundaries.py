@@ -183,3 +183,120 @@ def test_auto_start_stays_given_up(vehicle, config, reason):
     given_up = run.now
     run.for_seconds(10.0)
     assert not run.commands(since=given_up)
+
+
+class EchoingStandIn(StandIn):
+    """The stand-in that also echoes the last setpoint (POSITION_TARGET_LOCAL_NED)."""
+
+    def __init__(self, *args, echo_offset=(0.0, 0.0, 0.0), **kwargs):
+        super().__init__(*args, **kwargs)
+        self.target = None
+        self.echo_offset = np.array(echo_offset)
+
+    def step(self, now, setpoint):
+        super().step(now, setpoint)
+        if setpoint is not None:
+            from ftop_core.mavlink.setpoint import to_ned
+
+            self.target = (to_ned(setpoint).type_mask, setpoint.position + self.echo_offset)
+
+    def view(self, fresh=True):
+        view = super().view(fresh)
+        if view is None or self.target is None:
+            return view
+        from dataclasses import replace
+
+        return replace(view, target_type_mask=self.target[0], target_position=self.target[1])
+
+
+@pytest.mark.parametrize("offset, confirmed", [((0.049, 0.0, 0.0), True),
+                                               ((0.0, 0.051, 0.0), False)])
+def test_an_exit_hold_is_confirmed_by_a_position_only_echo_within_5_cm(offset, confirmed):
+    run = Run(EchoingStandIn(ARDUPILOT, echo_offset=offset), square_loop(), auto_start=True,
+              exit_timeout=30.0)
+    run.until(phase_is("tracking"), 120.0, "tracking")
+    run.controller.request_exit("hold")
+    step = run.step()
+    assert step.status.phase == "exiting"
+    assert step.setpoint is not None and not step.setpoint.position_only  # braking first
+    run.for_seconds(10.0)
+    status = run.controller.exit_status()
+    last = run.setpoints()[-1][1]
+    assert last.position_only and np.allclose(last.velocity, 0.0)
+    assert status.done is confirmed and status.confirmed is confirmed
+    if confirmed:
+        stop = np.round(last.position, 2).tolist()
+        assert status.message == ("on_exit hold: the vehicle took a position-only target at "
+                                  f"{stop} (POSITION_TARGET_LOCAL_NED echo)")
+        assert not run.controller._commanding
+    else:
+        assert run.steps[-1][1].status.message.startswith("on exit: holding at [")
+
+
+@FLAVOURS
+def test_an_exit_land_is_requested_at_once_and_confirmed_by_the_mode(flavour):
+    run = tracking(flavour)
+    run.controller.request_exit("land")
+    step = run.step()
+    assert [c.command for c in step.commands] == [176]  # DO_SET_MODE at the first exit tick
+    assert step.setpoint is not None and not step.setpoint.position_only
+    name = "LAND" if flavour is ARDUPILOT else "AUTO.LAND"
+    assert step.status.message == f"on exit: switching to {name}"
+    run.step()
+    status = run.controller.exit_status()
+    assert status.done and status.confirmed
+    assert status.message == f"on_exit land: the vehicle is in {name} (HEARTBEAT)"
+
+
+@FLAVOURS
+def test_an_exit_when_the_vehicle_is_not_ours_does_nothing(flavour):
+    run = tracking(flavour)
+    run.vehicle.custom_mode = 5 if flavour is ARDUPILOT else (3 << 16) | (4 << 24)
+    run.step()  # the pilot took over
+    run.controller.request_exit("land")
+    step = run.step()
+    assert not step.commands
+    status = run.controller.exit_status()
+    assert status.done and status.confirmed
+    assert status.message == ("on_exit land: nothing to do (phase pilot; the vehicle is not "
+                              "under ftop's control)")
+
+
+def test_the_link_lost_during_an_exit_is_an_unconfirmed_exit():
+    run = tracking(ARDUPILOT)
+    run.controller.request_exit("hold")
+    run.step()
+    run.vehicle.link = False
+    step = run.step()
+    status = run.controller.exit_status()
+    assert status.done and not status.confirmed
+    assert status.message == "on_exit hold: not confirmed: the link is down"
+    assert step.status.phase == "exiting"  # the exit is not forgotten while the link is down
+    assert step.status.message == "MAVLink link lost (phase was exiting); reconnecting"
+
+
+def test_the_link_lost_while_a_pilot_flies_keeps_the_pilot_phase():
+    run = tracking(ARDUPILOT)
+    run.vehicle.custom_mode = 5
+    run.step()
+    run.vehicle.link = False
+    step = run.step()
+    assert step.status.phase == "pilot"
+    assert step.status.message == "MAVLink link lost (phase was pilot); reconnecting"
+
+
+def test_no_position_yet_is_named_and_a_bad_exit_action_is_refused():
+    run = Run(StandIn(ARDUPILOT), square_loop(), auto_start=True)
+    original = run.vehicle.view
+
+    def without_position(fresh=True):
+        from dataclasses import replace
+
+        return replace(original(fresh), position=None, velocity=None)
+
+    run.vehicle.view = without_position
+    step = run.step()
+    assert step.status.phase == "waiting"
+    assert step.status.message == "waiting for a position estimate (LOCAL_POSITION_NED)"
+    with pytest.raises(ValueError, match="^on_exit must be hold or land, got 'rtl'$"):
+        run.controller.request_exit("rtl")
