@@ -76,3 +76,18 @@
 - file: ftop_core/planning/region.py
   function: _stencil
   reason: "cannot change behaviour: _stencil is never called (dead code; _bezier_stencil builds its own matrix)"
+- file: ftop_core/planning/region.py
+  function: _hardest_braking_distance
+  before: "if j is not None and speed <= lost:  # stops during the ramp"
+  after: "if j is not None and speed < lost:  # stops during the ramp"
+  reason: "equivalent: at speed == lost the vehicle stops exactly at the ramp's end, where both formulas give the same distance"
+- file: ftop_core/planning/region.py
+  function: _hardest_braking_distance
+  before: "if j is not None and duration <= ramp:"
+  after: "if j is not None and duration < ramp:"
+  reason: "equivalent: at duration == ramp the ramp formula and the constant-deceleration one (t = 0) give the same distance"
+- file: ftop_core/planning/region.py
+  function: needs_hover
+  before: return speed > 0.0 and duration * speed / region.radius > HOVER_INTERVALS
+  after: return speed >= 0.0 and duration * speed / region.radius > HOVER_INTERVALS
+  reason: "equivalent: at speed 0 the second term is 0 > HOVER_INTERVALS, false either way"

@@ -493,3 +493,29 @@ def test_needs_hover_at_its_boundary():
     assert not needs_hover(still, 1e9)
     exit_only = Region(1, [0.0, 0.0], 2.0, [-2.0, 0.0], [0.0, 0.0], [2.0, 0.0], [0.0, 3.0])
     assert needs_hover(exit_only, HOVER_INTERVALS)
+
+
+@pytest.mark.parametrize("case", ["disc", "speed", "acceleration", "jerk", "within"])
+def test_max_violation_reports_the_worst_of_each_limit_alone(case):
+    """Splines where one hull bound is exact (a point, a line, a parabola, a cubic)."""
+    from ftop_core.planning.region import _max_violation
+
+    dt, k = 0.5, np.arange(10.0)[:, None]
+    region = Region(1, [0.0, 0.0], 100.0, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    t = k * dt - 2.0  # centred on the disc
+    direction = np.array([[0.6, 0.8]])
+    # the spline, the limits (only one of them binding) and the expected worst excess
+    cps, limits, expected = {
+        "disc": (np.zeros((10, 2)) + [150.0, 0.0], Limits(4.0, 2.0, 1.0), 0.5),  # 1.5 r out
+        "speed": (t * 8.0 * direction, Limits(4.0, 100.0, 1.0), 1.0),  # 2 v_max
+        "acceleration": (0.5 * 6.0 * t**2 * direction, Limits(100.0, 2.0, 1.0), 2.0),
+        "jerk": (5.0 * t**3 / 6.0 * direction, Limits(100.0, 100.0, 1.0), 4.0),  # 5 j_max
+        "within": (t * 2.0 * direction, Limits(4.0, 2.0, 1.0), None),
+    }[case]
+    worst = _max_violation(cps, region, limits, dt)
+    if expected is None:
+        assert worst < 0.0
+    else:
+        assert worst == pytest.approx(expected, rel=1e-9)
+    if case == "jerk":  # without a jerk limit the same spline breaks nothing
+        assert _max_violation(cps, region, Limits(100.0, 100.0), dt) < 0.0
