@@ -300,3 +300,43 @@ def test_no_position_yet_is_named_and_a_bad_exit_action_is_refused():
     assert step.status.message == "waiting for a position estimate (LOCAL_POSITION_NED)"
     with pytest.raises(ValueError, match="^on_exit must be hold or land, got 'rtl'$"):
         run.controller.request_exit("rtl")
+
+
+def test_a_refusal_while_flying_holds_and_says_why():
+    run = tracking(ARDUPILOT)
+    run.add(square_loop(speed=12.0, side=60.0), trajectory_id=2)
+    step = run.step()
+    assert step.status.phase == "refused"
+    (violation,) = step.status.refused
+    assert step.status.message == "holding: refused: " + violation.describe()
+    assert step.status.last_error == "trajectory 2 refused: " + violation.describe()
+    assert step.setpoint is not None  # braking from the setpoint it was flying
+
+
+@FLAVOURS
+def test_an_airborne_vehicle_handed_over_without_a_trajectory_holds(flavour):
+    vehicle = StandIn(flavour)
+    vehicle.position[2] = 10.0
+    vehicle.armed = True
+    vehicle.custom_mode = flavour.guided_mode
+    run = Run(vehicle, None, auto_start=False)
+    step = run.until(lambda s: s.status.phase == "holding", 2.0, "holding")
+    assert step.status.message == "holding position: no trajectory to fly"
+    assert np.allclose(step.setpoint.position, [0.0, 0.0, 10.0])
+    run.controller.request_exit("hold")
+    run.vehicle.link = False
+    run.step()
+    status = run.controller.exit_status()
+    assert status.done and not status.confirmed
+    assert status.message == "on_exit hold: not confirmed: the link is down"
+
+
+def test_an_exit_with_the_link_down_and_nothing_commanded_is_nothing_to_do():
+    run = Run(StandIn(ARDUPILOT), square_loop(), auto_start=False)
+    run.vehicle.link = False
+    run.controller.request_exit("land")
+    run.step()
+    status = run.controller.exit_status()
+    assert status.done and status.confirmed
+    assert status.message == ("on_exit land: nothing to do (the link is down; the vehicle is "
+                              "not under ftop's control)")
