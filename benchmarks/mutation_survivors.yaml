@@ -91,3 +91,30 @@
   before: return speed > 0.0 and duration * speed / region.radius > HOVER_INTERVALS
   after: return speed >= 0.0 and duration * speed / region.radius > HOVER_INTERVALS
   reason: "equivalent: at speed 0 the second term is 0 > HOVER_INTERVALS, false either way"
+- file: ftop_core/planning/region.py
+  function: _build_template
+  before: "def _build_template(m: int, has_jerk: bool, margin: bool = False) -> _Template:"
+  after: "def _build_template(m: int, has_jerk: bool, margin: bool = True) -> _Template:"
+  reason: "cannot change behaviour: its only caller (_template) passes margin"
+- file: ftop_core/planning/region.py
+  function: _bezier_stencil
+  before: "if BEZIER_MATRIX[3, w] != 0.0:"
+  after: "if BEZIER_MATRIX[3, w] == 0.0:"
+  reason: "equivalent: the last row gains a zero-coefficient term, so the same fixed exit point is checked as a cone instead of directly"
+- file: ftop_core/planning/region.py
+  function: _bezier_stencil
+  before: "return sp.csr_matrix((vals, (rows, cols)), shape=(3 * m + 1, m + 3))"
+  reason: "equivalent: a larger shape only adds empty rows or columns (empty rows become checks of 0 <= 1)"
+- file: ftop_core/planning/uncertainty.py
+  function: periodic_pattern_peak
+  before: "pattern = np.atleast_2d(np.asarray(observed, dtype=bool))"
+  reason: "equivalent for observation flags: 0/1 or booleans select the same np.where branches, any() and argmax()"
+- file: ftop_core/planning/uncertainty.py
+  function: periodic_pattern_peak
+  before: "rotated = np.take_along_axis(pattern, index, axis=1)[seen]"
+  after: "rotated = np.take_along_axis(pattern, index, )[seen]"
+  reason: "equivalent: take_along_axis's default axis is -1, which is axis 1 of the (N, K) pattern"
+- file: ftop_core/planning/uncertainty.py
+  function: periodic_pattern_peak
+  before: "norm = np.maximum(np.abs(a) + np.abs(b), np.abs(c) + np.abs(e))"
+  reason: "equivalent: the map (a P + b) / (c P + e) does not depend on the scale; the mutated factor is still positive (|c| + |e| > 0 after each step)"

@@ -519,3 +519,25 @@ def test_max_violation_reports_the_worst_of_each_limit_alone(case):
         assert worst == pytest.approx(expected, rel=1e-9)
     if case == "jerk":  # without a jerk limit the same spline breaks nothing
         assert _max_violation(cps, region, Limits(100.0, 100.0), dt) < 0.0
+
+
+def test_an_exit_point_just_outside_the_disc_is_refused_by_the_boundary_check():
+    # leaving outward at 5 m/s from 1 mm outside: the last Bezier point (the exit itself) is the
+    # only one outside the disc
+    region = Region(3, [0.0, 0.0], 10.0, [-10.0, 0.0], [5.0, 0.0], [10.001, 0.0], [5.0, 0.0])
+    solution = solve_region(region, Limits(16.0, A_MAX), 4.0)
+    assert solution.status is SocpStatus.INFEASIBLE and solution.iterations == 0
+    assert solution.reason.startswith(
+        "boundary conditions alone violate the position (disc) limit (ratio 1.0001")
+    inside = Region(3, [0.0, 0.0], 10.0, [-10.0, 0.0], [5.0, 0.0], [10.0, 0.0], [5.0, 0.0])
+    assert solve_region(inside, Limits(16.0, A_MAX), 4.0).status is SocpStatus.SOLVED
+
+
+def test_four_knot_intervals_are_the_fewest():
+    region = turn_region(0.0, 10.0)
+    limits = Limits(16.0, A_MAX)
+    solution = solve_region(region, limits, 2.0, n_intervals=4)
+    assert solution.n_intervals == 4
+    assert_trajectory_ok(region, limits, solution)
+    with pytest.raises(ValueError, match="^need at least 4 knot intervals, got 3$"):
+        solve_region(region, limits, 2.0, n_intervals=3)

@@ -338,3 +338,22 @@ def test_whole_numbers_given_as_floats_are_counts():
     exact = steady_state_peak(0.5, 40.0, 1.0, 100, 3)
     assert steady_state_peak(0.5, 40.0, 1.0, 100.0, 3.0) == exact
     assert steady_state_peak(0.5, 40.0, 1.0, np.uint8(100), np.int16(3)) == exact
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(process_noise=0.0), "process noise w must be finite and > 0"),
+    (dict(measurement_noise=float("nan")), "measurement noise v must be finite and > 0"),
+])
+def test_pattern_peak_names_the_bad_argument(kwargs, message):
+    args = dict(observed=np.array([[True, False, False]]), process_noise=0.5,
+                measurement_noise=40.0, sampling_rate=1.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=message):
+        periodic_pattern_peak(**args)
+
+
+def test_pattern_peak_of_a_single_pattern_and_of_integer_flags():
+    flags = [1, 0, 0, 1, 0, 0, 0]
+    expected = periodic_pattern_peak(np.array([flags], dtype=bool), 0.5, 40.0, 1.0)
+    assert periodic_pattern_peak(np.array(flags, dtype=bool), 0.5, 40.0, 1.0) == expected
+    assert periodic_pattern_peak([flags], 0.5, 40.0, 1.0) == expected
