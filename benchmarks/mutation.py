@@ -209,6 +209,11 @@ def write_config(scratch: Path, targets: tuple[Target, ...], tests: tuple[str, .
         # the same examples for every mutant, no shrinking (tests/conftest.py); no cache files
         'pytest_add_cli_args = ["-p", "no:cacheprovider", "--hypothesis-profile=mutation"]',
         "mutate_only_covered_lines = false",
+        # mutants fork from a server that only collected the tests: a process that ran them
+        # would hand its caches to every mutant (region.py's SOCP templates: a mutant of
+        # _build_template would never run)
+        'process_isolation = "forkserver"',
+        'forkserver_warmup = "collect"',
         # a mutant that makes the tests 4x slower (CPU time) is a timeout, counted as detected:
         # mutmut's default (15x) spends most of a run on mutants that loop until a cap
         "timeout_multiplier = 4.0",
