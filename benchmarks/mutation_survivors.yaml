@@ -118,3 +118,25 @@
   function: periodic_pattern_peak
   before: "norm = np.maximum(np.abs(a) + np.abs(b), np.abs(c) + np.abs(e))"
   reason: "equivalent: the map (a P + b) / (c P + e) does not depend on the scale; the mutated factor is still positive (|c| + |e| > 0 after each step)"
+- file: ftop_core/planning/trajectory.py
+  function: LineSegment.evaluate
+  before: "t = np.asarray(local_time, dtype=float)[:, None]"
+  reason: "equivalent: integer times times the float64 velocity are float64"
+- file: ftop_core/planning/trajectory.py
+  function: Trajectory.segment_index
+  before: "phase = np.mod(np.asarray(t, dtype=float), self.period)"
+  reason: "equivalent: np.mod by the float period makes integer times float64"
+- file: ftop_core/planning/trajectory.py
+  function: Trajectory.segment_index
+  before: "index = np.clip(index, 0, len(self.segments) - 1)"
+  reason: "equivalent: the first segment starts at 0 and the phase is in [0, period), so searchsorted(...) - 1 is already within 0..len - 1"
+
+# --- planner_settings.py
+- file: ftop_ros/planner_settings.py
+  function: resolve_limits
+  before: 'f"g tan(lean_angle_max {vehicle_limits.lean_angle_max or 0:.4g} rad)")],'
+  reason: "cannot change behaviour: the 'or' only applies when the lean angle is unknown, and then its cap is None and the note is never made"
+- file: ftop_ros/planner_settings.py
+  function: resolve_limits
+  before: assert v_max is not None and a_max is not None and values["altitude"] is not None
+  reason: "cannot change behaviour: an internal assertion (v_max, a_max and altitude always have a value there: parameters, file or defaults)"
