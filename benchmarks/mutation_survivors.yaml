@@ -140,3 +140,26 @@
   function: resolve_limits
   before: assert v_max is not None and a_max is not None and values["altitude"] is not None
   reason: "cannot change behaviour: an internal assertion (v_max, a_max and altitude always have a value there: parameters, file or defaults)"
+
+# --- frames.py: quaternion_from_rotation's branch choice
+- file: ftop_core/mavlink/frames.py
+  function: quaternion_from_rotation
+  before: "if trace > 0.0:"
+  reason: "equivalent up to rounding: every branch's formula is exact where its square root is positive (trace in [0, 1] leaves all roots positive); the test's 400 random rotations, half and 120-degree turns agree with scipy to 1e-12"
+- file: ftop_core/mavlink/frames.py
+  function: quaternion_from_rotation
+  before: "elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:"
+  reason: "equivalent up to rounding: the condition only picks the best-conditioned branch; the mutated ones never select a zero root for a rotation (x = 0 needs the axis in the y-z plane, where m00 > m22 fails), agreement with scipy to 1e-12"
+- file: ftop_core/mavlink/frames.py
+  function: quaternion_from_rotation
+  before: "elif m[1, 1] > m[2, 2]:"
+  reason: "equivalent up to rounding: the choice between the y and z branches only changes conditioning; both roots are positive unless a half turn about x, where the tests pass"
+- file: ftop_core/mavlink/frames.py
+  function: quaternion_from_rotation
+  before: "if q[3] < 0:"
+  after: "if q[3] <= 0:"
+  reason: "equivalent: at w = 0, q and -q are the same rotation and both have w >= 0"
+- file: ftop_core/mavlink/frames.py
+  function: quaternion_from_rotation
+  before: "m = np.asarray(rotation, dtype=float)"
+  reason: "equivalent: an integer matrix gives the same trace, square roots and true divisions"
