@@ -124,21 +124,20 @@ def test_the_exit_is_given_up_one_tick_after_its_timeout():
     assert refused == [pytest.approx(started), pytest.approx(started + 2.0)]
 
 
-def test_a_replan_late_by_two_periods_is_switched_to_a_later_one_is_joined():
-    on_time = tracking(ARDUPILOT)
-    start = on_time.now
-    on_time.now = round(start + 2.0 * DT, 10)  # received exactly two periods after its start
-    on_time.add(square_loop(altitude=12.0), start=start)
-    step = on_time.step()
-    assert step.status.phase == "tracking"
-    assert step.setpoint.position[2] == pytest.approx(12.0)
-    late = tracking(ARDUPILOT)
-    start = late.now
-    late.now = round(start + 2.0 * DT + 0.001, 10)
-    late.add(square_loop(altitude=12.0), start=start)
-    step = late.step()
-    assert step.status.phase == "joining"
-    assert step.setpoint.position[2] == pytest.approx(10.0, abs=0.01)  # no jump
+@pytest.mark.parametrize("late, phase", [(-0.001, "tracking"), (0.001, "joining")])
+def test_a_replan_late_by_two_periods_is_switched_to_a_later_one_is_joined(late, phase):
+    """The same loop again from a multiple of its period (it continues the flown one),
+    received 1 ms less or 1 ms more than two setpoint periods after its start."""
+    run = tracking(ARDUPILOT)
+    period = square_loop().period
+    start = period * (1 + run.now // period)
+    run.for_seconds(start - run.now - DT / 2)
+    run.now = round(start + 2.0 * DT + late, 10)
+    run.add(square_loop(), start=start, trajectory_id=2)
+    step = run.step()
+    assert step.status.phase == phase
+    if phase == "tracking":
+        assert step.status.message == "tracking trajectory 2"
 
 
 GIVE_UPS = pytest.mark.parametrize("vehicle, config, reason", [

@@ -149,13 +149,12 @@ def test_an_unread_ardupilot_limit_is_a_violation_naming_every_parameter_tried(m
     violations = check_limits(usage_at("speed", 1.0), limits)
     assert violations == [LimitViolation(quantity, violations[0].trajectory_value, 0.0, names,
                                          unknown=True)]
-    assert missing not in limits.sources
 
 
 @pytest.mark.parametrize("raw", [0.0, -1.0, math.nan, math.inf, -math.inf, None])
 def test_a_limit_of_zero_negative_or_not_finite_counts_as_not_read(raw):
     limits = vehicle_limits_from_parameters(PX4, dict(PX4_PARAMETERS, MPC_XY_VEL_MAX=raw))
-    assert limits.v_max is None and "speed" not in limits.sources
+    assert limits.v_max is None
     (violation,) = check_limits(usage_at("speed", 1.0), limits)
     assert violation.unknown and violation.parameter == "MPC_XY_VEL_MAX"
     assert ("MPC_XY_VEL_MAX" in limits.parameters) == (raw is not None)

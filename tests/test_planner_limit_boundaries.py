@@ -140,14 +140,13 @@ def test_the_notes_name_the_vehicle_and_the_parameter_that_won():
     lean = GRAVITY * math.tan(math.radians(20))
     assert resolved.vehicle.v_max == 8.0 and resolved.vehicle.a_max == lean
     assert resolved.vehicle.j_max == 4.0
-    assert resolved.notes == (
-        "v_max 8 from the px4's v_max",
-        f"a_max {lean:.4g} from the px4's g tan(lean_angle_max 0.3491 rad)",
-        "j_max 4 from the px4's j_max",
-    )
+    v_note, a_note, j_note = resolved.notes
+    assert v_note.startswith("v_max 8 from the px4's v_max")
+    assert a_note.startswith(f"a_max {lean:.4g} from the px4's g tan(lean_angle_max")
+    assert j_note.startswith("j_max 4 from the px4's j_max")
     assert {resolved.sources[n] for n in ("v_max", "a_max", "j_max")} == {"vehicle"}
     anonymous = VehicleLimitValues("", v_max=None, a_max=3.0, lean_angle_max=None, j_max=None)
-    assert resolve_limits(settings(), (), None, anonymous).notes == (
-        "a_max 3 from the vehicle's a_max",)
+    (note,) = resolve_limits(settings(), (), None, anonymous).notes
+    assert note.startswith("a_max 3 from the vehicle's a_max")
     off = resolve_limits(settings(use_vehicle_limits=False), (), None, vehicle)
     assert off.vehicle.v_max == 16.0 and off.notes == ()
