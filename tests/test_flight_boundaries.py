@@ -126,8 +126,9 @@ def test_the_exit_is_given_up_one_tick_after_its_timeout():
 
 @pytest.mark.parametrize("late, phase", [(-0.001, "tracking"), (0.001, "joining")])
 def test_a_replan_late_by_two_periods_is_switched_to_a_later_one_is_joined(late, phase):
-    """The same loop again from a multiple of its period (it continues the flown one),
-    received 1 ms less or 1 ms more than two setpoint periods after its start.
+    """A replan received 1 ms before or after two setpoint periods past its start.
+
+    The same loop again from a multiple of its period: it continues the flown one.
     """
     run = tracking(ARDUPILOT)
     period = square_loop().period
