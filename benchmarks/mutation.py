@@ -489,6 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if a module is below 90 %% or has an unlisted survivor")
     args = parser.parse_args(argv)
+    args.scratch = args.scratch.resolve()
     targets = TARGETS
     if args.only:
         names = args.only.split(",")

@@ -163,3 +163,29 @@
   function: quaternion_from_rotation
   before: "m = np.asarray(rotation, dtype=float)"
   reason: "equivalent: an integer matrix gives the same trace, square roots and true divisions"
+
+# --- kalman.py: conversions of numeric and boolean inputs
+- file: ftop_core/estimation/kalman.py
+  function: kalman_step
+  before: "observed = np.asarray(observed, dtype=bool)"
+  reason: "equivalent for the documented boolean (or 0/1) flags: np.where and & select the same POIs"
+- file: ftop_core/estimation/kalman.py
+  function: kalman_step
+  before: "observed & np.asarray(measured, dtype=bool), values)"
+  reason: "equivalent for the documented boolean (or 0/1) flags: & of booleans with 0/1 selects the same POIs"
+- file: ftop_core/estimation/kalman.py
+  function: predict_variance
+  before: "return np.asarray(variance, dtype=float) + ("
+  reason: "equivalent: the added noise is float64 (divided by float(sampling_rate)), so the sum is float64 for integer variances"
+- file: ftop_core/estimation/kalman.py
+  function: predict_variance
+  before: "np.asarray(samples, dtype=float) * np.asarray(process_noise, dtype=float)"
+  reason: "equivalent: the product is divided by float(sampling_rate): float64 whatever the integer inputs"
+- file: ftop_core/estimation/kalman.py
+  function: update_variance
+  before: "prior = np.asarray(prior, dtype=float)"
+  reason: "equivalent: P v / (P + v) is a true division (float64) and np.where promotes an integer prior to it"
+- file: ftop_core/estimation/kalman.py
+  function: update_variance
+  before: "v = np.asarray(measurement_noise, dtype=float)"
+  reason: "equivalent: P v / (P + v) is a true division: float64 for integer v"

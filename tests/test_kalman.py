@@ -220,6 +220,10 @@ def test_integer_inputs_are_filtered_as_numbers():
     assert step.state.mean.tolist() == [1.0 + 4.0 / 6.0 * 2.0, 2.0]
     assert update_mean([1, 1], [1, 1], [1, 1], [True, False], [2, 9]).tolist() == [1.5, 1.0]
     assert update_variance([1, 3], [1, 1], [True, True]).tolist() == [0.5, 0.75]
+    # the state is float64 even when nothing moved an integer mean
+    quiet = kalman_step(KalmanState(np.array([1, 2]), np.array([3, 3])), np.array([1, 1]),
+                        np.array([2, 2]), 1, observed=[False, False])
+    assert quiet.state.mean.dtype == np.float64 and quiet.state.mean.tolist() == [1.0, 2.0]
 
 
 def test_one_sample_is_the_default_and_fractions_of_a_sample_scale_the_noise():
