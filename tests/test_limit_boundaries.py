@@ -193,3 +193,19 @@ def test_the_refusal_says_which_limit_by_how_much(quantity, unit, what):
     assert unknown.describe() == (
         f"{quantity}: the autopilot's limit (A/B) could not be read; the trajectory reaches "
         f"3.250 {unit}")
+
+
+def test_small_positive_limits_are_read_and_the_declared_limits_are_kept():
+    limits = vehicle_limits_from_parameters(PX4, dict(PX4_PARAMETERS, MPC_XY_VEL_MAX=1.0,
+                                                      MPC_JERK_MAX=0.5))
+    assert (limits.v_max, limits.j_max) == (1.0, 0.5)
+    (violation,) = check_limits(TrajectoryUsage(1.0 + 2e-6, 0.1, 0.1), limits)
+    assert violation.quantity == "speed" and violation.vehicle_limit == 1.0
+    from ftop_core.mavlink.limits import trajectory_usage
+    from ftop_core.planning.trajectory import LineSegment, Trajectory
+    from ftop_core.planning.transition import PrefixedTrajectory
+
+    line = LineSegment(0.0, 2.0, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    usage = trajectory_usage(PrefixedTrajectory(loop=Trajectory(2.0, (line,))),
+                             declared_v_max=6.0, declared_a_max=2.0, declared_j_max=3.0)
+    assert (usage.declared_v_max, usage.declared_a_max, usage.declared_j_max) == (6.0, 2.0, 3.0)
