@@ -167,6 +167,7 @@ class Tally:
     timeout: int = 0
     survived: int = 0
     no_tests: int = 0
+    not_checked: int = 0
     listed: int = 0
     survivors: list[Mutant] = field(default_factory=list)
 
@@ -176,9 +177,20 @@ class Tally:
         return self.killed + self.timeout
 
     @property
+    def checked(self) -> int:
+        """Mutants with a verdict (a run stopped early leaves the others unchecked)."""
+        return self.mutants - self.not_checked
+
+    @property
     def rate(self) -> float:
-        """Share of the mutants detected."""
-        return self.detected / self.mutants if self.mutants else 1.0
+        """Share of the checked mutants detected."""
+        return self.detected / self.checked if self.checked else 1.0
+
+    @property
+    def rate_unlisted(self) -> float:
+        """Share detected of the checked mutants not listed as equivalent / harmless."""
+        rest = self.checked - self.listed
+        return self.detected / rest if rest else 1.0
 
 
 def module_of(path: str) -> str:
@@ -347,8 +359,11 @@ def collect(scratch: Path, targets: tuple[Target, ...]) -> dict[str, Tally]:
         listed = load_listed()
         tallies: dict[str, Tally] = {}
         for target in targets:
+            meta_file = scratch / "mutants" / (target.path + ".meta")
+            if not meta_file.exists():
+                continue  # not a target of the run in this scratch directory
             tally = tallies[target.name] = Tally()
-            meta = json.loads((scratch / "mutants" / (target.path + ".meta")).read_text())
+            meta = json.loads(meta_file.read_text())
             starts = function_lines(ROOT / target.path)
             globs = mutant_globs(target)
             for key, code in sorted(meta["exit_code_by_key"].items(),
@@ -366,6 +381,9 @@ def collect(scratch: Path, targets: tuple[Target, ...]) -> dict[str, Tally]:
                           else "not checked" if code in NOT_CHECKED else f"exit {code}")
                 if code in SURVIVED:
                     tally.survived += 1
+                elif code in NOT_CHECKED:
+                    tally.not_checked += 1
+                    continue
                 else:
                     tally.no_tests += 1
                 mutant = Mutant(key, target, status, function=function_of(key))
@@ -391,7 +409,10 @@ def reached_functions(scratch: Path, targets: tuple[Target, ...]) -> tuple[int, 
     called = {name for name, tests in stats["tests_by_mangled_function_name"].items() if tests}
     functions: set[str] = set()
     for target in targets:
-        meta = json.loads((scratch / "mutants" / (target.path + ".meta")).read_text())
+        meta_file = scratch / "mutants" / (target.path + ".meta")
+        if not meta_file.exists():
+            continue
+        meta = json.loads(meta_file.read_text())
         globs = mutant_globs(target)
         functions |= {key.rsplit("__mutmut_", 1)[0] for key in meta["exit_code_by_key"]
                       if any(fnmatch.fnmatchcase(key, g) for g in globs)}
@@ -412,8 +433,8 @@ def report(tallies: dict[str, Tally], targets: tuple[Target, ...], elapsed: floa
             print(f"{m.target.path}:{m.line}: {m.function}: [{m.status}] {m.before!r} -> "
                   f"{m.after!r}  ({mark})")
     print("\n== summary")
-    print(f"{'module':<20} {'mutants':>7} {'killed':>7} {'timeout':>7} {'survived':>8} "
-          f"{'no tests':>8} {'listed':>6} {'detected':>8}")
+    print(f"{'module':<20} {'mutants':>7} {'checked':>7} {'killed':>7} {'timeout':>7} "
+          f"{'survived':>8} {'no tests':>8} {'listed':>6} {'detected':>8} {'of rest':>7}")
     total = Tally()
     for target in targets:
         t = tallies[target.name]
@@ -423,16 +444,22 @@ def report(tallies: dict[str, Tally], targets: tuple[Target, ...], elapsed: floa
             verdict, ok = f"  below {TARGET_KILL_RATE:.0%}", False
         if target.strict and unlisted:
             verdict, ok = verdict + f"  {unlisted} unlisted survivor(s) (none allowed)", False
-        print(f"{target.name:<20} {t.mutants:>7} {t.killed:>7} {t.timeout:>7} {t.survived:>8} "
-              f"{t.no_tests:>8} {t.listed:>6} {t.rate:>8.1%}{verdict}")
-        for name in ("mutants", "killed", "timeout", "survived", "no_tests", "listed"):
+        if t.not_checked:
+            verdict += f"  ({t.not_checked} not checked: the run stopped early)"
+        print(f"{target.name:<20} {t.mutants:>7} {t.checked:>7} {t.killed:>7} {t.timeout:>7} "
+              f"{t.survived:>8} {t.no_tests:>8} {t.listed:>6} {t.rate:>8.1%} "
+              f"{t.rate_unlisted:>7.1%}{verdict}")
+        for name in ("mutants", "not_checked", "killed", "timeout", "survived", "no_tests",
+                     "listed"):
             setattr(total, name, getattr(total, name) + getattr(t, name))
-    print(f"{'total':<20} {total.mutants:>7} {total.killed:>7} {total.timeout:>7} "
-          f"{total.survived:>8} {total.no_tests:>8} {total.listed:>6} {total.rate:>8.1%}")
+    print(f"{'total':<20} {total.mutants:>7} {total.checked:>7} {total.killed:>7} "
+          f"{total.timeout:>7} {total.survived:>8} {total.no_tests:>8} {total.listed:>6} "
+          f"{total.rate:>8.1%} {total.rate_unlisted:>7.1%}")
     print(f"mutation run: {elapsed:.0f} s wall on {os.cpu_count()} cores; "
-          f"detected = killed + timeout; listed = survivors with a reason in "
+          f"detected = (killed + timeout) / checked; of rest = the same of the checked "
+          f"mutants not listed; listed = survivors with a reason in "
           f"{SURVIVORS_FILE.relative_to(ROOT)}")
-    return ok and total.rate >= TARGET_KILL_RATE
+    return ok and total.rate >= TARGET_KILL_RATE and total.not_checked == 0
 
 
 def run_probes(scratch: Path) -> bool:
@@ -486,6 +513,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the deliberate bugs (a minute), no mutation run")
     parser.add_argument("--report-only", action="store_true",
                         help="print the results of the last run in --scratch again")
+    parser.add_argument("--combine", type=lambda text: [Path(p) for p in text.split(",")],
+                        help="with --report-only: comma-separated scratch directories of runs "
+                        "of parts of the targets (--only); per target, the run that checked "
+                        "the most of its mutants")
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if a module is below 90 %% or has an unlisted survivor")
     args = parser.parse_args(argv)
@@ -509,9 +540,19 @@ def main(argv: list[str] | None = None) -> int:
             print(f"mutation: mutmut exited {code}", file=sys.stderr)
             return 2
     elapsed = time.monotonic() - start
-    tallies = collect(args.scratch, targets)
+    scratches = [p.resolve() for p in args.combine] if args.combine else [args.scratch]
+    tallies: dict[str, Tally] = {}
+    reached = functions = 0
+    for scratch in scratches:
+        for name, tally in collect(scratch, targets).items():
+            if name not in tallies or tally.checked > tallies[name].checked:
+                tallies[name] = tally
+        got, out_of = reached_functions(scratch, targets)
+        reached, functions = reached + got, functions + out_of
+    missing = [t.name for t in targets if t.name not in tallies]
+    if missing:
+        sys.exit(f"mutation: no results for {', '.join(missing)} in {scratches}")
     ok = report(tallies, targets, elapsed)
-    reached, functions = reached_functions(args.scratch, targets)
     print(f"functions called by the tests through the mutated copy: {reached} of {functions} "
           "(mutmut's forced-fail run also failed the tests: they import the copy)")
     if not args.no_probes and not args.report_only:
