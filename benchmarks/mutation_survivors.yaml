@@ -189,3 +189,18 @@
   function: update_variance
   before: "v = np.asarray(measurement_noise, dtype=float)"
   reason: "equivalent: P v / (P + v) is a true division: float64 for integer v"
+
+# --- limits.py: _max_norm_quadratic's root handling (rewritten on main since: revisit there)
+- file: ftop_core/mavlink/limits.py
+  function: _max_norm_quadratic
+  before: "if np.any(np.abs(cubic) > 0):"
+  after: "if np.any(np.abs(cubic) >= 0):"
+  reason: "equivalent: an all-zero cubic trims to no coefficients and np.roots of nothing is empty: the same candidates"
+- file: ftop_core/mavlink/limits.py
+  function: _max_norm_quadratic
+  before: 'for root in np.roots(np.trim_zeros(cubic, "f")):'
+  reason: "equivalent: trimming trailing zeros too only drops the root s = 0, which the candidates hold already (and 0 < root excludes); 'F' is the same as 'f' to numpy"
+- file: ftop_core/mavlink/limits.py
+  function: _max_norm_quadratic
+  before: "if abs(root.imag) <= 1e-9 * max(1.0, abs(root.real)) and 0 < root.real < length:"
+  reason: "equivalent in practice: the tolerance only decides about roots made complex by rounding, i.e. a double root of d|f|^2/ds, a saddle and not a maximum; the end points are always candidates"
