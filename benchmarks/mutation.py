@@ -513,6 +513,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the deliberate bugs (a minute), no mutation run")
     parser.add_argument("--report-only", action="store_true",
                         help="print the results of the last run in --scratch again")
+    parser.add_argument("--functions", help="with --only: comma-separated function names "
+                        "(Class.method) to mutate instead of the targets' lists")
     parser.add_argument("--combine", type=lambda text: [Path(p) for p in text.split(",")],
                         help="with --report-only: comma-separated scratch directories of runs "
                         "of parts of the targets (--only); per target, the run that checked "
@@ -528,6 +530,11 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             parser.error(f"unknown target(s): {', '.join(sorted(unknown))}")
         targets = tuple(t for t in TARGETS if t.name in names)
+    if args.functions:
+        if not args.only:
+            parser.error("--functions needs --only")
+        chosen = tuple(args.functions.split(","))
+        targets = tuple(Target(t.name, t.path, chosen, t.strict) for t in targets)
     if args.probes_only:
         args.scratch.mkdir(parents=True, exist_ok=True)
         return 0 if run_probes(args.scratch) or not args.check else 1
