@@ -204,3 +204,15 @@
   function: _max_norm_quadratic
   before: "if abs(root.imag) <= 1e-9 * max(1.0, abs(root.real)) and 0 < root.real < length:"
   reason: "equivalent in practice: the tolerance only decides about roots made complex by rounding, i.e. a double root of d|f|^2/ds, a saddle and not a maximum; the end points are always candidates"
+
+# --- flight.py
+- file: ftop_core/mavlink/flight.py
+  function: FlightController._link_down
+  before: 'self._finish_exit_if_idle("the link is down", confirmed=not self._commanding)'
+  after: 'self._finish_exit_if_idle("the link is down", confirmed=None)'
+  reason: "equivalent: confirmed is read only while commanding, where None and False both give 'not confirmed'"
+- file: ftop_core/mavlink/flight.py
+  function: FlightController._no_state
+  before: 'self._finish_exit_if_idle("no vehicle state", confirmed=not self._commanding)'
+  after: 'self._finish_exit_if_idle("no vehicle state", confirmed=None)'
+  reason: "equivalent: confirmed is read only while commanding, where None and False both give 'not confirmed'"

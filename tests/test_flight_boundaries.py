@@ -341,3 +341,32 @@ def test_an_exit_with_the_link_down_and_nothing_commanded_is_nothing_to_do():
     assert status.done and status.confirmed
     assert status.message == ("on_exit land: nothing to do (the link is down; the vehicle is "
                               "not under ftop's control)")
+
+
+def test_no_vehicle_state_during_an_exit_is_an_unconfirmed_exit():
+    run = tracking(ARDUPILOT)
+    run.controller.request_exit("hold")
+    run.step()
+    run.vehicle.position_age = 5.0  # beyond state_timeout: no vehicle state
+    run.step(fresh=False)
+    status = run.controller.exit_status()
+    assert status.done and not status.confirmed
+    assert status.message == "on_exit hold: not confirmed: no vehicle state"
+
+
+@FLAVOURS
+def test_no_vehicle_state_keeps_a_pilot_or_a_take_off_in_its_phase(flavour):
+    run = tracking(flavour)
+    run.vehicle.custom_mode = 5 if flavour is ARDUPILOT else (3 << 16) | (4 << 24)
+    run.step()
+    run.vehicle.position_age = 5.0
+    step = run.step(fresh=False)
+    assert step.status.phase == "pilot"
+    assert step.status.message == "waiting for a fresh vehicle state"
+    climbing = Run(StandIn(flavour), square_loop(), auto_start=True)
+    climbing.until(lambda s: s.status.phase == "taking_off" and climbing.vehicle.armed, 60.0,
+                   "armed")
+    climbing.vehicle.position_age = 5.0
+    step = climbing.step(fresh=False)
+    assert step.status.phase == "taking_off"
+    assert step.status.message == "waiting for a fresh vehicle state"
