@@ -7,7 +7,7 @@
 #   make msgs      build and install msg_defs/ (ament_cmake package ftop_msgs) into .venv
 #   make install   pip install this package (ftop_core + ftop_ros, non-editable) into .venv
 #   make lint      ruff check
-#   make mutation  mutation testing of the safety modules (mutmut; opt-in, ~N min on 2 cores)
+#   make mutation  mutation testing of the safety modules (mutmut; opt-in, 40 min+ on 2 cores)
 #   make pytest    pytest only (PYTEST_ARGS="-k name" to select)
 #   make clean     remove .venv and build leftovers
 #

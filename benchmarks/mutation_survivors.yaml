@@ -216,3 +216,15 @@
   before: 'self._finish_exit_if_idle("no vehicle state", confirmed=not self._commanding)'
   after: 'self._finish_exit_if_idle("no vehicle state", confirmed=None)'
   reason: "equivalent: confirmed is read only while commanding, where None and False both give 'not confirmed'"
+- file: ftop_core/mavlink/flight.py
+  function: FlightController._fly
+  before: "self._hold_from(now, self._source_state(now),"
+  reason: "cannot change behaviour: tracking with an empty schedule happens only after a refusal whose hold could not start (no source state); then _source_state is None and _hold_from does nothing, with any arguments"
+- file: ftop_core/mavlink/flight.py
+  function: FlightController._fly
+  before: '"refused" if self._refused else "holding")'
+  reason: "cannot change behaviour: the phase argument of the same _hold_from call, which returns at once (no source state)"
+- file: ftop_core/mavlink/flight.py
+  function: FlightController._fly
+  before: 'self._hold_from(now, self._source_state(now), "refused" if self._refused else "holding")'
+  reason: "cannot change behaviour: the same _hold_from call, which returns at once (no source state)"
