@@ -358,3 +358,93 @@ def test_plan_imports_nothing_it_does_not_use(tmp_path):
             "ftop_core.simulation.autopilot", "ftop_core.evaluation.experiments",
             "scipy.spatial")))
     assert unused == [], unused
+
+
+def without_timings(data):
+    """plan.json without the stats that measure time (the rest is deterministic)."""
+    return {key: value for key, value in data.items() if key != "stats"}
+
+
+def test_plan_one_vehicle_fleet_is_todays_plan(tmp_path):
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "8", "--seed", "2", "--size", "150", "-o",
+                str(problem)).returncode == 0
+    plain, one, fleet_of_one = (tmp_path / f"{name}.json" for name in ("plain", "one", "fleet"))
+    assert ftop("plan", str(problem), "-o", str(plain)).returncode == 0
+    assert ftop("plan", str(problem), "-o", str(one), "--vehicles", "1").returncode == 0
+    text = problem.read_text()
+    with_fleet = tmp_path / "with_fleet.yaml"
+    with_fleet.write_text(text + "fleet:\n  vehicles:\n    - {id: solo, namespace: /solo}\n")
+    result = ftop("plan", str(with_fleet), "-o", str(fleet_of_one))
+    assert result.returncode == 0, result.stderr
+    reference = json.loads(plain.read_text())
+    assert "vehicles" not in reference and "fleet" not in reference
+    for other in (one, fleet_of_one):
+        data = json.loads(other.read_text())
+        assert set(data) == set(reference)
+        assert without_timings(data) == without_timings(reference)
+        assert set(data["stats"]) == set(reference["stats"])
+
+
+def test_plan_vehicles_writes_a_fleet_plan(tmp_path):
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "16", "--seed", "4", "--size", "220", "-o",
+                str(problem)).returncode == 0
+    single, fleet = tmp_path / "single.json", tmp_path / "fleet.json"
+    assert ftop("plan", str(problem), "-o", str(single)).returncode == 0
+    result = ftop("plan", str(problem), "-o", str(fleet), "--vehicles", "2")
+    assert result.returncode == 0, result.stderr
+    assert "ftop fleet of 2" in result.stdout and "worst bound" in result.stdout
+    data = json.loads(fleet.read_text())
+    assert data["fleet"]["vehicle_count"] == 2
+    assert data["fleet"]["strategy"] in ("partition", "shared")
+    assert [v["id"] for v in data["vehicles"]] == ["uav1", "uav2"]
+    assert [v["namespace"] for v in data["vehicles"]] == ["/uav1", "/uav2"]
+    assert data["fleet"]["closest_guaranteed_m"] >= 10.0
+    covered = set()
+    for vehicle in data["vehicles"]:
+        for key in ("pois", "trajectory", "loop_time", "max_variance", "phase_s"):
+            assert key in vehicle
+        covered |= {p["id"] for p in vehicle["pois"]}
+        assert vehicle["max_variance"] <= data["max_variance"]
+    assert covered == {p["id"] for p in data["pois"]}
+    assert data["max_variance"] == pytest.approx(max(p["peak_variance"] for p in data["pois"]))
+    assert data["max_variance"] < json.loads(single.read_text())["max_variance"]
+    shared = tmp_path / "shared.json"
+    result = ftop("plan", str(problem), "-o", str(shared), "--vehicles", "3",
+                  "--fleet-strategy", "shared")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(shared.read_text())
+    assert data["fleet"]["strategy"] == "shared" and data["fleet"]["separation_check"] == "time"
+    period = data["fleet"]["common_period_s"]
+    assert [v["phase_s"] for v in data["vehicles"]] == pytest.approx([0, period / 3,
+                                                                      2 * period / 3])
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--vehicles", "0"], "argument --vehicles: 0 is outside 1 to 64 vehicles"),
+    (["--vehicles", "two"], "argument --vehicles: expected a whole number, got 'two'"),
+    (["--fleet-strategy", "shared"], "--fleet-strategy: only for a fleet"),
+    (["--vehicles", "2", "--method", "linear"], "--method linear: a fleet is planned with ftop"),
+    (["--vehicles", "2", "--plot", "x.png"], "--samples and --plot: not for a fleet yet"),
+    (["--vehicles", "5"], "5 POIs cannot be split among 5 vehicles"),
+])
+def test_plan_vehicles_bad_input(tmp_path, args, fragment):
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "5", "--seed", "3", "--size", "150", "-o",
+                str(problem)).returncode == 0
+    if args == ["--vehicles", "5"]:  # partition impossible, and the shared loop not separated
+        problem.write_text(problem.read_text() + "fleet: {min_separation_m: 1000, vehicles: "
+                           "[{id: a}, {id: b}, {id: c}, {id: d}, {id: e}]}\n")
+    result = ftop("plan", str(problem), "-o", str(tmp_path / "plan.json"), *args)
+    assert_one_error_line(result, "plan", fragment)
+    assert not (tmp_path / "plan.json").exists()
+
+
+def test_plan_vehicles_must_match_the_problems_fleet(tmp_path):
+    problem = tmp_path / "problem.yaml"
+    assert ftop("scenario", "--pois", "6", "--seed", "3", "--size", "150", "-o",
+                str(problem)).returncode == 0
+    problem.write_text(problem.read_text() + "fleet: [{id: a}, {id: b}]\n")
+    result = ftop("plan", str(problem), "-o", str(tmp_path / "plan.json"), "--vehicles", "3")
+    assert_one_error_line(result, "plan", "--vehicles 3:", "has a fleet of 2 vehicles")

@@ -73,6 +73,19 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
+def _vehicle_count(text: str) -> int:
+    from ..planning.problem import RANGES
+
+    try:
+        count = int(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from error
+    accepted = RANGES["vehicle_count"]
+    if not accepted.low <= count <= accepted.high:
+        raise argparse.ArgumentTypeError(f"{count} is outside {accepted.describe()}")
+    return count
+
+
 def _summary(problem: Problem, source: str) -> str:
     xy = problem.centres_xy
     extent = xy.max(axis=0) - xy.min(axis=0)
@@ -211,6 +224,65 @@ def write_samples_csv(plan_result: Plan, path: str | Path, step: float) -> int:
     return times.size
 
 
+def _with_vehicles(problem: Problem, args: argparse.Namespace) -> Problem:
+    """The problem with ``--vehicles K`` and ``--fleet-strategy`` applied (checked)."""
+    from dataclasses import replace
+
+    from ..planning.problem import default_fleet
+
+    count = args.vehicles
+    if count is not None:
+        if problem.fleet is None:
+            if count > 1:
+                problem = replace(problem, fleet=default_fleet(count))
+        elif len(problem.fleet.vehicles) != count:
+            raise CommandError(f"--vehicles {count}: {args.problem} has a fleet of "
+                               f"{len(problem.fleet.vehicles)} vehicles")
+    if args.fleet_strategy is not None:
+        if problem.fleet is None or len(problem.fleet.vehicles) < 2:
+            raise CommandError("--fleet-strategy: only for a fleet (--vehicles K with K >= 2 "
+                               "or a fleet section in the problem)")
+        problem = replace(problem, fleet=replace(problem.fleet, strategy=args.fleet_strategy))
+    if (problem.fleet is not None and len(problem.fleet.vehicles) > 1
+            and args.method != "ftop"):
+        raise CommandError(f"--method {args.method}: a fleet is planned with ftop only")
+    return problem
+
+
+def _cmd_plan_fleet(args: argparse.Namespace, problem: Problem, plan_path: Path,
+                    outputs: OutputFiles) -> str:
+    """Plan a fleet of 2 or more vehicles; returns the summary line."""
+    import time
+
+    from ..planning.fleet import FleetOptions, plan_fleet, save_fleet_plan
+    from ..planning.plan import PlanOptions
+    from .progress import StageProgress
+
+    if args.samples or args.plot:
+        raise CommandError("--samples and --plot: not for a fleet yet (plan one vehicle)")
+    try:
+        options = FleetOptions(plan_options=PlanOptions(
+            observations=args.observations, cruise_fractions=tuple(args.cruise_fractions)))
+    except ValueError as error:
+        raise CommandError(str(error)) from error
+    progress = StageProgress(f"ftop plan: {args.problem}", sys.stderr, time.monotonic)
+    try:
+        result = plan_fleet(problem, options, progress=progress)
+    except PlanningError as error:
+        raise CommandError(f"{args.problem}: {error}") from error
+    finally:
+        progress.finish()
+    save_fleet_plan(result, plan_path)
+    loops = ", ".join(f"{v.vehicle.id} {len(v.plan.poi_ids)} POIs loop {v.plan.loop_time:g} s"
+                      for v in result.vehicles)
+    closest = ("" if result.closest is None
+               else f", closest {result.closest.distance:.1f} m ({result.separation_check})")
+    outputs.commit()
+    return (f"{args.output}: ftop fleet of {len(result.vehicles)} ({result.strategy}), "
+            f"{len(problem.pois)} POIs, worst bound {result.max_variance:.6g}; {loops}"
+            f"{closest}, planned in {result.stats['planning_time_s']:.2f} s")
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.dt) and args.dt > 0):
         raise CommandError(f"--dt: must be > 0 s, got {args.dt}")
@@ -219,7 +291,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         plan_path = outputs.reserve(args.output, "-o")
         samples_path = outputs.reserve(args.samples, "--samples") if args.samples else None
         plot_path = outputs.reserve(args.plot, "--plot") if args.plot else None
-        problem = load_problem(args.problem)
+        problem = _with_vehicles(load_problem(args.problem), args)
+        if problem.fleet is not None and len(problem.fleet.vehicles) > 1:
+            message = _cmd_plan_fleet(args, problem, plan_path, outputs)
+            print(message)
+            return 0
+        from ..planning.fleet import single_vehicle_problem
+
+        problem = single_vehicle_problem(problem)
         import time
 
         from .progress import StageProgress
@@ -320,6 +399,13 @@ def build_parser() -> argparse.ArgumentParser:
     planner.add_argument("--samples", help="CSV of one loop: t,x,y,z,vx,vy,vz,ax,ay,az")
     planner.add_argument("--dt", type=float, default=0.01, help="CSV sample step, s")
     planner.add_argument("--plot", help="PNG figure of the plan")
+    planner.add_argument("--vehicles", type=_vehicle_count, default=None,
+                         help="plan for a fleet of K vehicles uav1..uavK (default: the "
+                              "problem's fleet, else one vehicle)")
+    planner.add_argument("--fleet-strategy", choices=("auto", "partition", "shared"),
+                         default=None, help="fleet: POIs partitioned among the vehicles, one "
+                         "loop shared in phase, or the better of both (default: the problem's, "
+                         "else auto)")
     planner.set_defaults(func=_cmd_plan)
 
     from .report import register as register_report

@@ -184,6 +184,11 @@ def plan_from_dict(data: Any) -> Plan:
     """Rebuild a :class:`Plan`; raises :class:`PlanFormatError` on anything unexpected."""
     if not isinstance(data, Mapping) or data.get("format") != "ftop.plan":
         raise PlanFormatError("not an ftop plan (missing \"format\": \"ftop.plan\")")
+    if "trajectory" not in data and isinstance(data.get("vehicles"), list):
+        raise PlanFormatError(
+            f"a plan for a fleet of {len(data['vehicles'])} vehicles, not for one: each entry "
+            "of its \"vehicles\" is one vehicle's plan (ftop_core.planning.fleet."
+            "load_fleet_plan)")
     if data.get("version") != PLAN_FORMAT_VERSION:
         raise PlanFormatError(
             f"plan format version {data.get('version')!r} is not supported "

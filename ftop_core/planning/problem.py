@@ -18,6 +18,20 @@ battery, s), ``vehicle.reserve`` (fraction of it kept for the unexpected, defaul
 top-level ``base: {position: [x, y, z], turnaround_s: 120}`` (the pad, and the time from arriving
 above it to leaving it again: descent, landing, battery swap or charge, take-off, climb).
 
+Fleet (optional, :class:`Fleet`: several vehicles share the POIs, see
+:mod:`ftop_core.planning.fleet`)::
+
+    fleet:
+      min_separation_m: 10        # closest two vehicles may come (3-D), default 10 m
+      strategy: auto              # auto (the better of both), partition or shared
+      vehicles:
+        - {id: uav1, namespace: /uav1, start: [0, 0, 20]}          # start or base, optional
+        - {id: uav2, namespace: /uav2, base: [5, 0, 0], v_max: 12, altitude: 35}
+
+Per vehicle ``v_max``, ``a_max``, ``j_max`` and ``altitude`` (its layer) override the
+``vehicle`` section; ``namespace`` defaults to ``/<id>``. ``fleet`` may also be just the list of
+vehicles. A fleet does not combine with an endurance (sorties) yet.
+
 Loading validates everything before returning; on any error a :class:`ProblemError` names the
 field (and the POI) and nothing is returned half-loaded. Files are read by
 :func:`ftop_core.yamlio.read_yaml_file` (bounded size, depth, alias expansion and time; YAML 1.2
@@ -57,10 +71,24 @@ __all__ = [
     "load_problem",
     "save_problem",
     "dump_problem_yaml",
+    "DEFAULT_MIN_SEPARATION",
+    "FLEET_STRATEGIES",
+    "Fleet",
+    "FleetVehicle",
+    "check_fleet",
+    "default_fleet",
 ]
 
 TOP_KEYS = ("sampling", "vehicle", "pois")
-OPTIONAL_TOP_KEYS = ("base",)
+OPTIONAL_TOP_KEYS = ("base", "fleet")
+FLEET_KEYS = ("vehicles", "min_separation_m", "strategy")
+FLEET_VEHICLE_KEYS = ("id", "namespace", "start", "base", "v_max", "a_max", "j_max", "altitude")
+#: How a fleet shares the POIs: "auto" plans both and keeps the lower worst bound.
+FLEET_STRATEGIES = ("auto", "partition", "shared")
+#: Closest distance two vehicles of a fleet may come when none is given, m.
+DEFAULT_MIN_SEPARATION = 10.0
+#: A ROS 2 namespace: absolute or relative tokens of letters, digits and underscores.
+_NAMESPACE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 SAMPLING_KEYS = ("rate_hz",)
 VEHICLE_KEYS = ("v_max", "a_max", "altitude", "j_max", "endurance_s", "reserve")
 BASE_KEYS = ("position", "turnaround_s")
@@ -122,6 +150,10 @@ RANGES: dict[str, Range] = {
                      "a tenth of the battery for flying"),
     "turnaround_s": Range(0.0, 1e5, "s", "landing, a battery swap or a charge and take-off "
                           "take seconds to hours"),
+    "vehicle_count": Range(1, 64, "vehicles", "each vehicle's plan is made and checked "
+                           "against every other's; beyond 64 split the field into fleets"),
+    "min_separation_m": Range(0.0, 1e3, "m", "0 checks nothing; more than 1 km keeps "
+                              "vehicles of one field apart"),
 }
 
 
@@ -184,16 +216,77 @@ class Endurance:
 
 
 @dataclass(frozen=True)
+class FleetVehicle:
+    """One vehicle of a fleet (SI units, ENU).
+
+    Attributes:
+        id: unique name (``uav1``).
+        namespace: ROS 2 namespace of its topics (``/uav1``).
+        start: (x, y, z) where it is before the mission (m), if given.
+        base: (x, y, z) of its pad (m), if given (``start`` or ``base``, not both).
+        v_max, a_max, j_max, altitude: its own limits and flight altitude (its layer); None:
+            the problem's ``vehicle`` section.
+    """
+
+    id: str
+    namespace: str
+    start: tuple[float, float, float] | None = None
+    base: tuple[float, float, float] | None = None
+    v_max: float | None = None
+    a_max: float | None = None
+    j_max: float | None = None
+    altitude: float | None = None
+
+    def limits(self, default: Vehicle) -> Vehicle:
+        """Its :class:`Vehicle`: its own values where given, else ``default``'s."""
+        return Vehicle(
+            v_max=default.v_max if self.v_max is None else self.v_max,
+            a_max=default.a_max if self.a_max is None else self.a_max,
+            altitude=default.altitude if self.altitude is None else self.altitude,
+            j_max=default.j_max if self.j_max is None else self.j_max,
+        )
+
+    @property
+    def home(self) -> tuple[float, float, float] | None:
+        """Where it comes from: ``start``, else ``base``, else None (m, ENU)."""
+        return self.start if self.start is not None else self.base
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Vehicles that monitor the POIs together.
+
+    Attributes:
+        vehicles: at least one, ids and namespaces unique.
+        min_separation_m: no two vehicles closer than this (3-D distance, m) at any instant.
+        strategy: one of :data:`FLEET_STRATEGIES`.
+    """
+
+    vehicles: tuple[FleetVehicle, ...]
+    min_separation_m: float = DEFAULT_MIN_SEPARATION
+    strategy: str = "auto"
+
+
+def default_fleet(count: int, min_separation_m: float = DEFAULT_MIN_SEPARATION,
+                  strategy: str = "auto") -> Fleet:
+    """``count`` vehicles ``uav1..uavK`` in namespaces ``/uav1..`` (``ftop plan --vehicles K``)."""
+    return Fleet(tuple(FleetVehicle(f"uav{k}", f"/uav{k}") for k in range(1, count + 1)),
+                 min_separation_m, strategy)
+
+
+@dataclass(frozen=True)
 class Problem:
     """POIs, vehicle limits and sampling rate f_s (Hz) of one monitoring mission.
 
     ``endurance``: sorties of one battery each from a base (None: one continuous loop).
+    ``fleet``: several vehicles (None: one, the ``vehicle`` section).
     """
 
     pois: tuple[Poi, ...]
     vehicle: Vehicle
     sampling_rate: float
     endurance: Endurance | None = None
+    fleet: Fleet | None = None
 
     @property
     def ids(self) -> list[str]:
@@ -309,6 +402,11 @@ def check_problem(problem: Problem) -> None:
         _in_range(_finite(vehicle.j_max, "vehicle.j_max"), "j_max", "vehicle.j_max")
     if problem.endurance is not None:
         _check_endurance(problem.endurance)
+    if problem.fleet is not None:
+        check_fleet(problem.fleet)
+        if problem.endurance is not None:
+            raise ProblemError("fleet: a fleet with an endurance (sorties from a base) is not "
+                               "supported yet: remove vehicle.endurance_s and base, or fleet")
     seen: dict[str, int] = {}
     for index, poi in enumerate(problem.pois):
         where = f"pois[{index}] (id {short_repr(poi.id)})"
@@ -347,6 +445,101 @@ def _check_endurance(endurance: Endurance) -> None:
                   "horizontal_position" if k < 2 else "vertical_position", where)
     _in_range(_finite(endurance.turnaround_s, "base.turnaround_s"), "turnaround_s",
               "base.turnaround_s")
+
+
+def check_fleet(fleet: Fleet) -> None:
+    """Refuse a fleet with values outside :data:`RANGES`, duplicate ids or namespaces."""
+    _in_range(len(fleet.vehicles), "vehicle_count", "fleet.vehicles")
+    _in_range(_finite(fleet.min_separation_m, "fleet.min_separation_m"), "min_separation_m",
+              "fleet.min_separation_m")
+    if fleet.strategy not in FLEET_STRATEGIES:
+        raise ProblemError(f"fleet.strategy: expected one of {', '.join(FLEET_STRATEGIES)}, "
+                           f"got {short_repr(fleet.strategy)}")
+    ids: dict[str, int] = {}
+    namespaces: dict[str, int] = {}
+    for index, vehicle in enumerate(fleet.vehicles):
+        where = f"fleet.vehicles[{index}]"
+        if not isinstance(vehicle.id, str) or vehicle.id == "":
+            raise ProblemError(f"{where}.id: expected a non-empty string, got "
+                               f"{short_repr(vehicle.id)}")
+        if vehicle.id in ids:
+            raise ProblemError(f"{where}: duplicate id {short_repr(vehicle.id)} (also "
+                               f"fleet.vehicles[{ids[vehicle.id]}])")
+        ids[vehicle.id] = index
+        if not isinstance(vehicle.namespace, str) or not _NAMESPACE.match(vehicle.namespace):
+            raise ProblemError(f"{where}.namespace: {short_repr(vehicle.namespace)} is not a ROS "
+                               "namespace (tokens of letters, digits and _ separated by /, "
+                               "not starting with a digit)")
+        name = vehicle.namespace.strip("/")
+        if name in namespaces:
+            raise ProblemError(f"{where}: duplicate namespace {short_repr(vehicle.namespace)} "
+                               f"(also fleet.vehicles[{namespaces[name]}])")
+        namespaces[name] = index
+        for key in ("v_max", "a_max", "j_max", "altitude"):
+            value = getattr(vehicle, key)
+            if value is not None:
+                _in_range(_finite(value, f"{where}.{key}"), key, f"{where}.{key}")
+        if vehicle.start is not None and vehicle.base is not None:
+            raise ProblemError(f"{where}: give start or base, not both")
+        for key in ("start", "base"):
+            point = getattr(vehicle, key)
+            if point is None:
+                continue
+            if len(point) != 3:
+                raise ProblemError(f"{where}.{key}: expected [x, y, z] in metres")
+            for k, coordinate in enumerate(point):
+                field_name = f"{where}.{key}[{k}]"
+                _in_range(_finite(coordinate, field_name),
+                          "horizontal_position" if k < 2 else "vertical_position", field_name)
+
+
+def _point(raw: Any, where: str) -> tuple[float, float, float]:
+    if not isinstance(raw, Sequence) or isinstance(raw, (str, bytes)) or len(raw) != 3:
+        raise ProblemError(f"{where}: expected [x, y, z] in metres, got {short_repr(raw)}")
+    xyz = tuple(_number(c, f"{where}[{k}]") for k, c in enumerate(raw))
+    return (xyz[0], xyz[1], xyz[2])
+
+
+def _fleet(raw: Any) -> Fleet:
+    """The ``fleet`` section: a mapping with ``vehicles``, or the list of vehicles itself."""
+    if isinstance(raw, Sequence) and not isinstance(raw, (str, bytes)):
+        raw = {"vehicles": raw}
+    section = _mapping(raw, "fleet")
+    _check_keys(section, FLEET_KEYS, "fleet")
+    if "vehicles" not in section:
+        raise ProblemError("fleet: missing key 'vehicles' (a list of {id, namespace, ...})")
+    vehicles_raw = section["vehicles"]
+    if not isinstance(vehicles_raw, Sequence) or isinstance(vehicles_raw, (str, bytes)):
+        raise ProblemError(f"fleet.vehicles: expected a list of vehicles, got "
+                           f"{_kind(vehicles_raw)}")
+    if len(vehicles_raw) > RANGES["vehicle_count"].high or not vehicles_raw:
+        _in_range(len(vehicles_raw), "vehicle_count", "fleet.vehicles")
+    vehicles = []
+    for index, entry_raw in enumerate(vehicles_raw):
+        where = f"fleet.vehicles[{index}]"
+        entry = _mapping(entry_raw, where)
+        _check_keys(entry, FLEET_VEHICLE_KEYS, where)
+        if "id" not in entry:
+            raise ProblemError(f"{where}: missing key 'id'")
+        raw_id = entry["id"]
+        if isinstance(raw_id, bool) or not isinstance(raw_id, (str, int)) or str(raw_id) == "":
+            raise ProblemError(f"{where}.id: expected a non-empty string, got {_kind(raw_id)}")
+        namespace = entry.get("namespace", f"/{raw_id}")
+        if not isinstance(namespace, str):
+            raise ProblemError(f"{where}.namespace: expected text, got {_kind(namespace)}")
+        limits = {key: (None if entry.get(key) is None
+                        else _number(entry[key], f"{where}.{key}", positive=key != "altitude"))
+                  for key in ("v_max", "a_max", "j_max", "altitude")}
+        vehicles.append(FleetVehicle(
+            id=str(raw_id), namespace=namespace,
+            start=None if entry.get("start") is None else _point(entry["start"],
+                                                                 f"{where}.start"),
+            base=None if entry.get("base") is None else _point(entry["base"], f"{where}.base"),
+            **limits))
+    separation = section.get("min_separation_m", DEFAULT_MIN_SEPARATION)
+    strategy = section.get("strategy", "auto")
+    return Fleet(tuple(vehicles), _number(separation, "fleet.min_separation_m"),
+                 strategy if isinstance(strategy, str) else short_repr(strategy))
 
 
 def _endurance(vehicle: Mapping[str, Any], base_raw: Any) -> Endurance | None:
@@ -499,7 +692,9 @@ def problem_from_dict(data: Any) -> Problem:
                            f"{RANGES['poi_count'].describe()} ({RANGES['poi_count'].why})")
     pois = tuple(_poi(raw, index) for index, raw in enumerate(pois_raw))
     endurance = _endurance(vehicle_raw, root.get("base"))
-    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate, endurance=endurance)
+    fleet = None if root.get("fleet") is None else _fleet(root["fleet"])
+    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate, endurance=endurance,
+                      fleet=fleet)
     check_problem(problem)
     return problem
 
@@ -519,6 +714,8 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
         vehicle["reserve"] = problem.endurance.reserve
         extra["base"] = {"position": list(problem.endurance.base),
                          "turnaround_s": problem.endurance.turnaround_s}
+    if problem.fleet is not None:
+        extra["fleet"] = _fleet_to_dict(problem.fleet)
     return {
         "sampling": {"rate_hz": problem.sampling_rate},
         "vehicle": vehicle,
@@ -534,6 +731,21 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
             for p in problem.pois
         ],
     }
+
+
+def _fleet_to_dict(fleet: Fleet) -> dict[str, Any]:
+    vehicles = []
+    for vehicle in fleet.vehicles:
+        entry: dict[str, Any] = {"id": vehicle.id, "namespace": vehicle.namespace}
+        for key in ("start", "base"):
+            if getattr(vehicle, key) is not None:
+                entry[key] = list(getattr(vehicle, key))
+        for key in ("v_max", "a_max", "j_max", "altitude"):
+            if getattr(vehicle, key) is not None:
+                entry[key] = getattr(vehicle, key)
+        vehicles.append(entry)
+    return {"min_separation_m": fleet.min_separation_m, "strategy": fleet.strategy,
+            "vehicles": vehicles}
 
 
 def _flow(mapping: Mapping[str, Any]) -> str:
@@ -564,13 +776,21 @@ def dump_problem_yaml(problem: Problem, header: str | None = None) -> str:
     lines.append(f"vehicle: {_flow(data['vehicle'])}")
     if "base" in data:
         lines.append(f"base: {_flow(data['base'])}")
+    if "fleet" in data:
+        fleet = data["fleet"]
+        lines.append("fleet:")
+        lines.append(f"  min_separation_m: {_flow({'x': fleet['min_separation_m']})[4:-1]}")
+        lines.append(f"  strategy: {fleet['strategy']}")
+        lines.append("  vehicles:")
+        lines.extend(f"    - {_flow(vehicle)}" for vehicle in fleet["vehicles"])
     lines.append("pois:")
     lines.extend(f"  - {_flow(poi)}" for poi in data["pois"])
     return "\n".join(lines) + "\n"
 
 
 # "pois[3] (id 'p3').position[1]: ..." -> ("pois", 3, "position", 1): where a message points
-_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|base|pois)(?:\[(?P<index>\d+)\])?"
+_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|base|pois|fleet)"
+                    r"(?:\[(?P<index>\d+)\])?"
                     r"(?: \(id .*?\))?(?P<rest>(?:\.\w+(?:\[\d+\])?)*): ")
 _UNKNOWN_KEY = re.compile(r"unknown key '((?:[^'\\]|\\.)*)'")
 
