@@ -335,3 +335,30 @@ def test_unseparable_fleet_is_refused_and_altitude_layers_separate_it(field):
     heights = [v.plan.trajectory.position(np.linspace(0, 50, 11))[:, 2] for v in result.vehicles]
     assert np.allclose(heights[0], 20.0) and np.allclose(heights[1], 430.0)
     assert independent_min_distance_time(result) >= 400.0
+
+
+def test_plan_flies_a_given_visit_order():
+    problem = paper_scenario(10, 5, size=200.0)
+    reference = plan(problem, PlanOptions(workers=1))
+    index = {poi_id: k for k, poi_id in enumerate(problem.ids)}
+    given = tuple(index[poi_id] for poi_id in reference.order)
+    again = plan(problem, PlanOptions(workers=1, visit_order=given))
+    assert again.order == reference.order
+    assert again.max_variance == reference.max_variance
+    other = plan(problem, PlanOptions(workers=1, visit_order=tuple(range(10))))
+    assert other.order == tuple(problem.ids)
+    with pytest.raises(PlanningError, match="not an order of the problem's 10 POIs"):
+        plan(problem, PlanOptions(workers=1, visit_order=(0, 1, 2)))
+
+
+def test_partition_tours_keep_apart_where_a_single_cut_would_cross():
+    """A denser field: the planned trajectories stay apart over every relative phase.
+
+    The independent check flies every pair at random relative phases, densely in time.
+    """
+    problem = paper_scenario(60, 7, size=400.0)
+    result = plan_fleet(replace(problem, fleet=default_fleet(3, strategy="partition")),
+                        FleetOptions(workers=2))
+    assert result.closest.guaranteed >= 10.0
+    found = independent_min_distance_paths(result, np.random.default_rng(1), offsets=25)
+    assert found >= result.closest.guaranteed

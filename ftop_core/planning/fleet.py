@@ -62,7 +62,7 @@ from .partition import PartitionInput, partition_pois
 from .plan import PlanOptions, _quiet_worker, plan
 from .planfile import PLAN_FORMAT_VERSION, Plan, _json_value, plan_from_dict, plan_to_dict
 from .problem import Fleet, FleetVehicle, Problem, ProblemError, Vehicle, check_problem
-from .separation import Closest, min_distance_in_space, min_distance_in_time
+from .separation import Closest, close_path_times, min_distance_in_space, min_distance_in_time
 from .trajectory import LineSegment, SplineSegment, Trajectory
 
 __all__ = ["FleetOptions", "FleetPlan", "VehiclePlan", "plan_fleet", "shared_loop_bound",
@@ -215,40 +215,62 @@ def _worker_count(requested: int | None, jobs: int) -> int:
     return max(1, min(os.cpu_count() or 1, 4, jobs))
 
 
-def _run_plans(jobs: list[tuple[Problem, PlanOptions]], workers: int | None,
-               progress: Callable[[str, float], None]) -> list[tuple[str, Any]]:
-    """plan() of every job, in parallel on a fork pool (each plan single-process inside)."""
-    count = _worker_count(workers, len(jobs))
-    jobs = [(problem, replace(options, workers=1) if count > 1 else options)
-            for problem, options in jobs]
-    if count <= 1:
-        results = []
-        for k, job in enumerate(jobs):
-            results.append(_plan_job(job))
-            progress("vehicles", (k + 1) / len(jobs))
-        return results
-    # the largest plans first, so that the pool is not left waiting for one at the end
-    order = sorted(range(len(jobs)), key=lambda k: -len(jobs[k][0].pois))
-    pool = multiprocessing.get_context("fork").Pool(count, initializer=_quiet_worker)
-    finished = False
-    try:
-        pending = {k: pool.apply_async(_plan_job, (jobs[k],)) for k in order}
-        results: dict[int, tuple[str, Any]] = {}
-        while len(results) < len(jobs):
-            for k, handle in pending.items():
-                if k not in results and handle.ready():
+class _Runner:
+    """plan() jobs on a fork pool (each plan single-process inside), or here one by one.
+
+    Jobs submitted early (the shared loop) run while this process partitions the POIs.
+    """
+
+    def __init__(self, workers: int | None, jobs: int,
+                 progress: Callable[[str, float], None]) -> None:
+        self.count = _worker_count(workers, jobs)
+        self.expected = jobs
+        self.progress = progress
+        self.pool = (multiprocessing.get_context("fork").Pool(self.count,
+                                                              initializer=_quiet_worker)
+                     if self.count > 1 else None)
+        self.jobs: list[tuple[Problem, PlanOptions]] = []
+        self.handles: list[Any] = []
+        self.results: dict[int, tuple[str, Any]] = {}
+
+    def submit(self, problem: Problem, options: PlanOptions) -> int:
+        """Queue one plan; returns its index."""
+        if self.pool is not None:
+            options = replace(options, workers=1)
+        self.jobs.append((problem, options))
+        self.handles.append(None if self.pool is None
+                            else self.pool.apply_async(_plan_job, (self.jobs[-1],)))
+        return len(self.jobs) - 1
+
+    def gather(self, indices: list[int]) -> list[tuple[str, Any]]:
+        """("ok", Plan) or ("error", message) of the jobs ``indices``, in that order."""
+        results = self.results
+        total = max(1, len(self.jobs))
+        while not all(k in results for k in indices):
+            for k in indices:
+                if k in results:
+                    continue
+                handle = self.handles[k]
+                if handle is None:
+                    results[k] = _plan_job(self.jobs[k])
+                elif handle.ready():
                     results[k] = handle.get()
-                    progress("vehicles", len(results) / len(jobs))
-            if len(results) < len(jobs):
+                else:
+                    continue
+                self.progress("vehicles", len(results) / total)
+            if not all(k in results for k in indices):
                 time.sleep(0.02)
-        finished = True
-    finally:
-        if finished:
-            pool.close()
-        else:
-            pool.terminate()
-        pool.join()
-    return [results[k] for k in range(len(jobs))]
+        return [results[k] for k in indices]
+
+    def close(self, finished: bool) -> None:
+        """Stop the workers (at once unless ``finished``)."""
+        if self.pool is not None:
+            if finished:
+                self.pool.close()
+            else:
+                self.pool.terminate()
+            self.pool.join()
+            self.pool = None
 
 
 def _separated(closest: Closest | None, fleet: Fleet) -> str | None:
@@ -268,7 +290,8 @@ def _separated(closest: Closest | None, fleet: Fleet) -> str | None:
 # ------------------------------------------------------------------------------ planning
 
 
-def _partition_jobs(problem: Problem, fleet: Fleet, options: FleetOptions
+def _partition_jobs(problem: Problem, fleet: Fleet, options: FleetOptions,
+                    glue: tuple[tuple[int, int], ...] = (), start: np.ndarray | None = None,
                     ) -> tuple[list[tuple[Problem, PlanOptions]], list[np.ndarray], dict]:
     own = [v.limits(problem.vehicle) for v in fleet.vehicles]
     homes = [v.home for v in fleet.vehicles]
@@ -278,15 +301,20 @@ def _partition_jobs(problem: Problem, fleet: Fleet, options: FleetOptions
         v_max=np.array([v.v_max for v in own]), a_max=np.array([v.a_max for v in own]),
         homes=(np.array([h[:2] for h in homes], dtype=float)
                if all(h is not None for h in homes) else None),
-        min_separation_m=fleet.min_separation_m)
+        min_separation_m=fleet.min_separation_m, glue=glue)
     started = time.perf_counter()
-    partition = partition_pois(data, seed=options.seed)
+    partition = partition_pois(data, seed=options.seed, start=start)
     info = {"partition_time_s": time.perf_counter() - started,
             "partition_start": partition.method, "partition_moves": partition.steps,
+            "partition_glued_pairs": len(glue),
             "partition_estimated_bounds": [float(b) for b in partition.bounds]}
     parts = [np.sort(order) for order in partition.orders]
+    # each vehicle flies the tour its separation was checked on (positions within its part)
+    tours = [tuple(np.searchsorted(part, order).tolist())
+             for part, order in zip(parts, partition.orders, strict=True)]
     jobs = [(Problem(pois=tuple(problem.pois[int(i)] for i in part), vehicle=own[k],
-                     sampling_rate=problem.sampling_rate), options.plan_options)
+                     sampling_rate=problem.sampling_rate),
+             replace(options.plan_options, visit_order=tours[k]))
             for k, part in enumerate(parts)]
     return jobs, parts, info
 
@@ -319,6 +347,42 @@ def _partition_plan(problem: Problem, fleet: Fleet, options: FleetOptions,
         stats={**info, "loop_times_s": [p.loop_time for p in plans],
                "vehicle_bounds": [p.max_variance for p in plans],
                "vehicle_planning_times_s": [p.stats.get("planning_time_s") for p in plans]})
+
+
+def _pois_at(result: Plan, times: np.ndarray) -> set[str]:
+    """POIs whose region or adjacent link a vehicle flies at loop ``times`` (s)."""
+    order = list(result.order)
+    starts = np.array([result.trajectory.dwell[poi][0] for poi in order])
+    ends = np.array([result.trajectory.dwell[poi][1] for poi in order])
+    found: set[str] = set()
+    for k in set((np.searchsorted(starts, times, side="right") - 1).tolist()):
+        found.add(order[k % len(order)])
+    for t in times:
+        k = int(np.searchsorted(starts, t, side="right") - 1) % len(order)
+        if t > ends[k]:  # on the link to the next region
+            found.add(order[(k + 1) % len(order)])
+    return found
+
+
+def _conflict_glue(problem: Problem, fleet: Fleet, fleet_plan: FleetPlan, spacing: float
+                   ) -> list[tuple[int, int]]:
+    """Pairs of POIs (problem indices) to keep together: where two vehicles' paths meet."""
+    index = {poi_id: k for k, poi_id in enumerate(problem.ids)}
+    speeds = [v.limits(problem.vehicle).v_max for v in fleet.vehicles]
+    glue: list[tuple[int, int]] = []
+    entries = fleet_plan.vehicles
+    for a in range(len(entries)):
+        for b in range(a + 1, len(entries)):
+            first, second = entries[a].plan, entries[b].plan
+            times_a, times_b = close_path_times(first.trajectory, second.trajectory,
+                                                (speeds[a], speeds[b]),
+                                                fleet.min_separation_m, spacing)
+            if times_a.size == 0 and times_b.size == 0:
+                continue
+            together = sorted(index[p] for p in _pois_at(first, times_a) | _pois_at(second,
+                                                                                     times_b))
+            glue += [(together[0], other) for other in together[1:]]
+    return glue
 
 
 def _shared_plan(problem: Problem, fleet: Fleet, options: FleetOptions,
@@ -355,6 +419,49 @@ def _shared_plan(problem: Problem, fleet: Fleet, options: FleetOptions,
                "single_vehicle_max_variance": loop.max_variance})
 
 
+_SEPARATION_ATTEMPTS = 5  # partitions tried when vehicles' links come too close
+
+
+def _partition_candidate(problem: Problem, fleet: Fleet, options: FleetOptions,
+                         runner: _Runner, report: Callable[[str, float], None]
+                         ) -> FleetPlan | str:
+    """The partitioned plan, or why there is none.
+
+    When two vehicles' paths come too close (links crossing or passing near another
+    vehicle's), the POIs there are glued together, moved to one of the two vehicles and the
+    partition improved again from there (the glue kept), at most ``_SEPARATION_ATTEMPTS``
+    times; the last plan is returned (then refused by the caller).
+    """
+    glue: list[tuple[int, int]] = []
+    result: FleetPlan | None = None
+    labels: np.ndarray | None = None
+    for attempt in range(_SEPARATION_ATTEMPTS):
+        report("partition", attempt / _SEPARATION_ATTEMPTS)
+        try:
+            jobs, parts, info = _partition_jobs(problem, fleet, options, tuple(glue), labels)
+        except ValueError as error:
+            if result is None:
+                return str(error)
+            break  # glued too much to split: the last plan (refused by the caller)
+        indices = [runner.submit(*job) for job in jobs]
+        try:
+            result = _partition_plan(problem, fleet, options, parts, runner.gather(indices),
+                                     {**info, "partition_attempts": attempt + 1})
+        except PlanningError as error:
+            return str(error)
+        if _separated(result.closest, fleet) is None:
+            return result
+        more = _conflict_glue(problem, fleet, result, options.path_spacing)
+        if not more:
+            break
+        glue += more
+        labels = np.empty(len(problem.pois), dtype=np.intp)  # repaired from this partition
+        for k, part in enumerate(parts):
+            labels[part] = k
+    assert result is not None
+    return result
+
+
 def plan_fleet(problem: Problem, options: FleetOptions | None = None, *,
                progress: Callable[[str, float], None] | None = None) -> FleetPlan:
     """Plan the problem's fleet (K >= 2 vehicles; module docstring).
@@ -376,35 +483,31 @@ def plan_fleet(problem: Problem, options: FleetOptions | None = None, *,
         raise ProblemError(f"fleet.strategy: expected auto, partition or shared, got "
                            f"{strategy!r}")
     wanted = STRATEGIES if strategy == "auto" else (strategy,)
-    jobs: list[tuple[Problem, PlanOptions]] = []
     reasons: dict[str, str] = {}
-    parts: list[np.ndarray] = []
-    info: dict = {}
-    if "partition" in wanted:
-        report("partition", 0.0)
-        try:
-            jobs, parts, info = _partition_jobs(problem, fleet, options)
-        except ValueError as error:
-            reasons["partition"] = str(error)
-        report("partition", 1.0)
-    shared_index = None
-    if "shared" in wanted:
-        shared_index = len(jobs)
-        jobs.append((replace(problem, vehicle=_fleet_limits(problem, fleet), fleet=None),
-                     options.plan_options))
-    outcomes = _run_plans(jobs, options.workers, report) if jobs else []
+    runner = _Runner(options.workers, len(fleet.vehicles) + 1, report)
     candidates: list[FleetPlan] = []
-    if "partition" in wanted and "partition" not in reasons:
-        try:
-            candidates.append(_partition_plan(problem, fleet, options, parts,
-                                              outcomes[:len(parts)], info))
-        except PlanningError as error:
-            reasons["partition"] = str(error)
-    if shared_index is not None:
-        try:
-            candidates.append(_shared_plan(problem, fleet, options, outcomes[shared_index]))
-        except PlanningError as error:
-            reasons["shared"] = str(error)
+    finished = False
+    try:
+        shared_index = None
+        if "shared" in wanted:  # first: it runs while the POIs are partitioned here
+            shared_index = runner.submit(
+                replace(problem, vehicle=_fleet_limits(problem, fleet), fleet=None),
+                options.plan_options)
+        if "partition" in wanted:
+            partitioned = _partition_candidate(problem, fleet, options, runner, report)
+            if isinstance(partitioned, str):
+                reasons["partition"] = partitioned
+            else:
+                candidates.append(partitioned)
+        if shared_index is not None:
+            try:
+                candidates.append(_shared_plan(problem, fleet, options,
+                                               runner.gather([shared_index])[0]))
+            except PlanningError as error:
+                reasons["shared"] = str(error)
+        finished = True
+    finally:
+        runner.close(finished)
     tried = []
     best: FleetPlan | None = None
     for candidate in candidates:

@@ -21,8 +21,13 @@ Method:
 
 Separation: POIs whose observation discs are closer than ``min_separation_m`` (rim to rim)
 are glued into one group that only moves as a whole: two vehicles' region trajectories then
-never come closer than the separation (each stays inside its discs). Links are checked on the
-planned trajectories (:mod:`.separation`).
+never come closer than the separation (each stays inside its discs). A vehicle's path lies in
+the union of its tour's centre-to-centre segments and its discs (links run on the centre
+lines, Eq. 20-22), so :func:`tour_conflicts` finds every place where two vehicles' tours may
+come too close; their POIs are glued too and the search repeated until there are none
+(:func:`partition_pois`). The final tours are the ones the vehicles fly
+(``PlanOptions.visit_order``); the planned trajectories are checked again
+(:mod:`.separation`).
 
 Positions are x-y ENU metres, times seconds, variances in the problem's units.
 """
@@ -45,7 +50,7 @@ __all__ = ["PartitionInput", "Partition", "planned_bound", "proxy_bound", "loop_
            "separation_groups"]
 
 _NEIGHBOURS = 6  # nearest neighbours that decide whether a POI is on a boundary
-_JUDGED = 4  # best proxy moves judged by the planned bound per step
+_JUDGED = 3  # best proxy moves judged by the planned bound per step
 _MAX_STEPS = 400  # accepted moves, at most
 
 
@@ -61,6 +66,8 @@ class PartitionInput:
         v_max, a_max: (K,) each vehicle's limits (m/s, m/s^2).
         homes: (K, 2) where each vehicle starts (m), or None.
         min_separation_m: discs closer than this rim to rim stay with one vehicle.
+        glue: pairs of POIs (indices) that must stay with one vehicle (links of two
+            vehicles' plans that came too close: :func:`.fleet.plan_fleet` retries with them).
     """
 
     centres: np.ndarray
@@ -72,6 +79,7 @@ class PartitionInput:
     a_max: np.ndarray
     homes: np.ndarray | None = None
     min_separation_m: float = 0.0
+    glue: tuple[tuple[int, int], ...] = ()
 
     @property
     def count(self) -> int:
@@ -170,15 +178,85 @@ def separation_groups(data: PartitionInput) -> np.ndarray:
                 a, b = find(i), find(j)
                 if a != b:
                     parent[max(a, b)] = min(a, b)
+    for i, j in data.glue:
+        a, b = find(int(i)), find(int(j))
+        if a != b:
+            parent[max(a, b)] = min(a, b)
     return np.array([find(i) for i in range(count)], dtype=np.intp)
 
 
-def _quick_order(data: PartitionInput, members: np.ndarray, seed: int) -> np.ndarray:
+def _quick_order(data: PartitionInput, members: np.ndarray, seed: int,
+                 kicks_per_node: float = 0.25) -> np.ndarray:
     """A good tour of ``members`` (indices), cheaper than ``plan()``'s."""
     if members.size <= 3:
         return members.copy()
-    order = visit_order(data.centres[members], seed=seed, kicks_per_node=1.0, min_kicks=20)
+    order = visit_order(data.centres[members], seed=seed, kicks_per_node=kicks_per_node,
+                        min_kicks=10)
     return members[order]
+
+
+_CONFLICT_STEP = 1.0  # m between the points a tour's segments are sampled at
+
+
+def tour_conflicts(data: PartitionInput, orders: list[np.ndarray],
+                   involving: tuple[int, ...] | None = None) -> list[set[int]]:
+    """Sets of POIs (indices) where two vehicles' tours may come closer than the separation.
+
+    Each vehicle's shape: the segments between consecutive centres of its tour and its discs.
+    Segments are sampled every ``_CONFLICT_STEP`` m; two samples of different vehicles closer
+    than the separation plus the step, or a sample closer than ``r + separation + step`` to
+    another vehicle's centre, are a conflict: the POIs of both segments (or the disc) are
+    returned together. ``involving``: only conflicts of these vehicles (others' tours are
+    then only looked at near theirs).
+    """
+    if data.min_separation_m <= 0 or len(orders) < 2:
+        return []
+    from .spatial import pairs_within
+
+    window = None
+    reach = data.radii.max() + data.min_separation_m + _CONFLICT_STEP
+    if involving is not None:
+        mine = data.centres[np.concatenate([orders[k] for k in involving])]
+        window = (mine.min(axis=0) - reach, mine.max(axis=0) + reach)
+    points, owner, ends = [], [], []
+    for k, order in enumerate(orders):
+        if order.size < 2:
+            continue
+        if window is not None and k not in involving:
+            inside = np.all((data.centres[order] >= window[0])
+                            & (data.centres[order] <= window[1]), axis=1)
+            if not np.any(inside | np.roll(inside, -1)):
+                continue
+        a, b = data.centres[order], data.centres[np.roll(order, -1)]
+        length = np.hypot(*(b - a).T)
+        steps = np.maximum(1, np.ceil(length / _CONFLICT_STEP)).astype(np.intp)
+        segment = np.repeat(np.arange(order.size), steps + 1)
+        first = np.cumsum(steps + 1) - (steps + 1)
+        fraction = (np.arange(segment.size) - first[segment]) / steps[segment]
+        points.append(a[segment] + (b - a)[segment] * fraction[:, None])
+        owner.append(np.full(segment.size, k))
+        ends.append(np.column_stack([order[segment], np.roll(order, -1)[segment]]))
+    xy, who, pois = np.concatenate(points), np.concatenate(owner), np.concatenate(ends)
+    labels = np.full(data.count, -1, dtype=np.intp)
+    for k, order in enumerate(orders):
+        labels[order] = k
+    found: set[frozenset[int]] = set()
+    pairs = pairs_within(xy, data.min_separation_m + _CONFLICT_STEP)
+    i, j = pairs[:, 0], pairs[:, 1]
+    clash = who[i] != who[j]
+    if involving is not None:
+        clash &= np.isin(who[i], involving) | np.isin(who[j], involving)
+    for p, q in zip(i[clash].tolist(), j[clash].tolist(), strict=True):
+        found.add(frozenset((*pois[p].tolist(), *pois[q].tolist())))
+    probe, centre = ball_pairs(data.centres, xy, np.full(xy.shape[0], reach))
+    gap = np.hypot(*(xy[probe] - data.centres[centre]).T)
+    near = (gap < data.radii[centre] + data.min_separation_m + _CONFLICT_STEP) & (
+        labels[centre] != who[probe]) & (labels[centre] >= 0)
+    if involving is not None:
+        near &= np.isin(who[probe], involving) | np.isin(labels[centre], involving)
+    for p, c in zip(probe[near].tolist(), centre[near].tolist(), strict=True):
+        found.add(frozenset((*pois[p].tolist(), c)))
+    return [set(members) for members in found]
 
 
 def _group_labels(labels: np.ndarray, groups: np.ndarray) -> np.ndarray:
@@ -243,8 +321,8 @@ def initial_partitions(data: PartitionInput, seed: int = 0) -> list[tuple[str, n
     """(name, labels) of the first partitions: tour cuts, k-means, angular sectors."""
     parts = data.vehicles
     found = [("tour cut", _cut_tour(data, parts, seed)), ("k-means", _kmeans(data, parts, seed))]
-    found += [(f"sectors {k}", _sectors(data, parts, 2 * np.pi * k / (4 * parts)))
-              for k in range(4)]
+    found += [(f"sectors {k}", _sectors(data, parts, 2 * np.pi * k / (2 * parts)))
+              for k in range(2)]
     return found
 
 
@@ -255,16 +333,20 @@ def _valid(labels: np.ndarray, parts: int) -> bool:
 def assign_parts(data: PartitionInput, orders: list[np.ndarray]) -> list[int]:
     """Vehicle of each part: min-max proxy bound, then the least total distance from home.
 
-    Exhaustive over the K! matchings for K <= 8, greedy (worst part first) above.
+    Alike vehicles without homes: in order. Else exhaustive over the K! matchings for K <= 6,
+    greedy (worst part first) above.
     """
     parts = len(orders)
+    alike = (np.all(data.v_max == data.v_max[0]) and np.all(data.a_max == data.a_max[0]))
+    if alike and data.homes is None:
+        return list(range(parts))
     score = np.array([[proxy_bound(data, order, k) for k in range(parts)] for order in orders])
     if data.homes is not None:
         middle = np.array([data.centres[order].mean(axis=0) for order in orders])
         distance = np.hypot(*(middle[:, None, :] - data.homes[None, :, :]).transpose(2, 0, 1))
     else:
         distance = np.zeros((parts, parts))
-    if parts <= 8:
+    if parts <= 6:
         best, best_key = None, (math.inf, math.inf)
         rows = np.arange(parts)
         for perm in itertools.permutations(range(parts)):
@@ -305,11 +387,12 @@ def _insert(data: PartitionInput, order: np.ndarray, members: np.ndarray) -> np.
 
 def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np.ndarray,
                       judge=planned_bound, max_steps: int = _MAX_STEPS,
-                      ) -> tuple[list[np.ndarray], np.ndarray, int]:
+                      separate: bool = False) -> tuple[list[np.ndarray], np.ndarray, int]:
     """Moves and swaps of boundary groups from the worst vehicle (module docstring).
 
-    ``judge(data, order, vehicle)`` is the bound a move is judged by. Returns the orders,
-    their judged bounds and the number of accepted moves.
+    ``judge(data, order, vehicle)`` is the bound a move is judged by; with ``separate`` a
+    move that makes the two vehicles' tours conflict (:func:`tour_conflicts`) is not taken.
+    Returns the orders, their judged bounds and the number of accepted moves.
     """
     parts = len(orders)
     orders = [o.copy() for o in orders]
@@ -354,7 +437,17 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
                     candidates.append((score, other, swapped_own, swapped_other))
         candidates.sort(key=lambda item: item[0])
         accepted = None
-        for _, other, new_own, new_other in candidates[:_JUDGED]:
+        judged = checked = 0
+        for _, other, new_own, new_other in candidates:
+            if judged >= _JUDGED or checked >= 4 * _JUDGED:
+                break
+            if separate:
+                checked += 1
+                trial = list(orders)
+                trial[worst], trial[other] = new_own, new_other
+                if tour_conflicts(data, trial, (worst, other)):
+                    continue
+            judged += 1
             judged_own, judged_other = judge(data, new_own, worst), judge(data, new_other, other)
             if max(judged_own, judged_other) < ceiling:
                 accepted = (other, new_own, new_other, judged_own, judged_other)
@@ -370,8 +463,12 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
     return orders, bounds, steps
 
 
-def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound) -> Partition:
+def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound,
+                   start: np.ndarray | None = None) -> Partition:
     """The best partition found (module docstring); parts of at least 2 POIs each.
+
+    ``start``: labels (N,) of a partition to improve instead of the first partitions (its
+    groups, e.g. new glue, are moved whole to the vehicle holding most of each).
 
     Raises ValueError when the POIs cannot be split into K parts of 2 or more (N < 2K, or
     groups of POIs too close to be separated leave too few).
@@ -383,12 +480,13 @@ def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound) -> 
     groups = separation_groups(data)
     best: Partition | None = None
     starts = []
-    for name, labels in initial_partitions(data, seed):
+    firsts = initial_partitions(data, seed) if start is None else [("repaired", start)]
+    for name, labels in firsts:
         labels = _group_labels(labels, groups)
         if not _valid(labels, parts):
             continue
         orders = [_quick_order(data, np.flatnonzero(labels == k), seed) for k in range(parts)]
-        assignment = assign_parts(data, orders)
+        assignment = assign_parts(data, orders) if start is None else list(range(parts))
         placed = [np.empty(0, dtype=np.intp)] * parts
         for part, vehicle in enumerate(assignment):
             placed[vehicle] = orders[part]
@@ -397,14 +495,71 @@ def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound) -> 
     if not starts:
         raise ValueError(f"the POIs cannot be split among {parts} vehicles with the discs of "
                          f"each group closer than {data.min_separation_m:g} m kept together")
-    starts.sort(key=lambda item: item[0])
-    for _, name, placed in starts[:2]:  # the two best first partitions are improved
-        orders, bounds, steps = improve_partition(data, placed, groups, judge)
-        # a better tour of every part, then the search once more from there
-        orders = [_quick_order(data, order, seed) for order in orders]
-        orders, bounds, more = improve_partition(data, orders, groups, judge)
-        candidate = Partition(tuple(orders), bounds, name, steps + more)
+    separate = data.min_separation_m > 0
+    repaired = []
+    for _, name, placed in starts:  # conflicts removed first, then scored again
+        try:
+            orders, groups_now, steps = _separate(data, placed, groups, seed)
+        except ValueError:
+            continue
+        score = max(proxy_bound(data, order, k) for k, order in enumerate(orders))
+        repaired.append((score, name, orders, groups_now, steps))
+    repaired.sort(key=lambda item: item[0])
+    # the two best first partitions are improved (the best alone for large problems)
+    for _, name, orders, groups_now, steps in repaired[:2 if data.count <= 300 else 1]:
+        try:
+            orders, bounds, more = improve_partition(data, orders, groups_now, judge,
+                                                     separate=separate)
+            steps += more
+            for _ in range(3):  # better tours of every part, then the search again
+                orders = [_quick_order(data, order, seed, kicks_per_node=2.0)
+                          for order in orders]
+                orders, groups_now, repairs = _separate(data, orders, groups_now, seed)
+                orders, bounds, more = improve_partition(data, orders, groups_now, judge,
+                                                         separate=separate)
+                steps += repairs + more
+                if not tour_conflicts(data, orders):
+                    break
+            else:
+                continue
+        except ValueError:
+            continue
+        candidate = Partition(tuple(orders), bounds, name, steps)
         if best is None or candidate.bounds.max() < best.bounds.max():
             best = candidate
-    assert best is not None
+    if best is None:
+        raise ValueError(f"the POIs cannot be split among {parts} vehicles whose tours stay "
+                         f"{data.min_separation_m:g} m apart")
     return best
+
+
+_REPAIR_ROUNDS = 40
+
+
+def _separate(data: PartitionInput, orders: list[np.ndarray], groups: np.ndarray,
+              seed: int) -> tuple[list[np.ndarray], np.ndarray, int]:
+    """Glue and move POIs until no two tours conflict (:func:`tour_conflicts`).
+
+    Each conflict's POIs become one group, moved whole to the vehicle holding most of it;
+    only the changed vehicles get new tours. Returns the orders, the groups and the number
+    of rounds; raises ValueError when conflicts remain or a part falls below 2 POIs.
+    """
+    parts = len(orders)
+    groups = groups.copy()
+    orders = list(orders)
+    for rounds in range(_REPAIR_ROUNDS):
+        conflicts = tour_conflicts(data, orders)
+        if not conflicts:
+            return orders, groups, rounds
+        for members in conflicts:  # one group per conflict, with the groups it touches
+            touched = np.isin(groups, groups[list(members)])
+            groups[touched] = groups[touched].min()
+        labels = np.empty(data.count, dtype=np.intp)
+        for k, order in enumerate(orders):
+            labels[order] = k
+        moved = _group_labels(labels, groups)
+        if not _valid(moved, parts):
+            raise ValueError("parts too small")
+        for k in set(labels[moved != labels].tolist()) | set(moved[moved != labels].tolist()):
+            orders[k] = _quick_order(data, np.flatnonzero(moved == k), seed)
+    raise ValueError("conflicts remain")

@@ -127,6 +127,9 @@ class PlanOptions:
         workers: processes for the region searches. None (default): all cores (at most 4),
             but only when the calling process has a single thread (fork is then safe);
             1: in this process.
+        visit_order: the visit order to fly (indices of the problem's POIs, each once)
+            instead of the tour heuristic's (a fleet's partition gives each vehicle the tour
+            its separation was checked on); None: the heuristic's.
     """
 
     observations: str = "exact"
@@ -138,6 +141,7 @@ class PlanOptions:
     turn_speed_factor: float | None = 1.3
     fallback_fractions: tuple[float, ...] = (0.75, 0.5, 0.35, 0.25)
     workers: int | None = None
+    visit_order: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.observations not in ("exact", "gka"):
@@ -879,9 +883,16 @@ def plan(
             report("tour", fraction)
 
         tour_progress(0.0)
-        order = visit_order(problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
-                            map_parts=_tour_parts_in(pool, len(problem.pois),
-                                                     lambda: report("tour", tour_done[0])))
+        if options.visit_order is not None:
+            order = np.array(options.visit_order, dtype=np.intp)
+            if sorted(order.tolist()) != list(range(len(problem.pois))):
+                raise PlanningError("PlanOptions.visit_order: not an order of the problem's "
+                                    f"{len(problem.pois)} POIs")
+        else:
+            order = visit_order(
+                problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
+                map_parts=_tour_parts_in(pool, len(problem.pois),
+                                         lambda: report("tour", tour_done[0])))
         geometry = tour_geometry(problem.centres_xy, problem.radii, order)
         report("tour", 1.0)
         tour_time = time.perf_counter() - started

@@ -25,7 +25,8 @@ import numpy as np
 
 from .trajectory import Trajectory
 
-__all__ = ["Closest", "min_distance_in_time", "min_distance_in_space", "path_samples"]
+__all__ = ["Closest", "close_path_times", "min_distance_in_time", "min_distance_in_space",
+           "path_samples"]
 
 
 @dataclass(frozen=True)
@@ -107,3 +108,21 @@ def min_distance_in_space(trajectories: Sequence[Trajectory], speeds: Sequence[f
             if best is None or found.guaranteed < best.guaranteed:
                 best = found
     return best
+
+
+def close_path_times(first: Trajectory, second: Trajectory, speeds: tuple[float, float],
+                     distance: float, spacing: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Loop times (s) of each path's samples near the other path (where two may meet).
+
+    Near: closer than ``distance`` + ``spacing`` (m) to a sample of the other path.
+    """
+    from scipy.spatial import cKDTree
+
+    a = path_samples(first, spacing, speeds[0])
+    b = path_samples(second, spacing, speeds[1])
+    reach = distance + spacing
+    near_a = np.isfinite(cKDTree(b).query(a, k=1, distance_upper_bound=reach)[0])
+    near_b = np.isfinite(cKDTree(a).query(b, k=1, distance_upper_bound=reach)[0])
+    times_a = np.flatnonzero(near_a) * (first.period / a.shape[0])
+    times_b = np.flatnonzero(near_b) * (second.period / b.shape[0])
+    return times_a, times_b
