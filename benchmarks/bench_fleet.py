@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import resource
 import time
 from dataclasses import replace
 
@@ -53,16 +54,27 @@ def bench_ratio(seeds: range, counts: tuple[int, ...], strategy: str | None) -> 
     print("worst ratio per K: " + ", ".join(f"K={k}: {worst[k]:.3f}" for k in counts))
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU time of this process and its finished children, s."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def bench_large(count: int, vehicles: int, strategy: str | None) -> None:
     """Wall time of one large fleet plan."""
     size = 450.0 * math.sqrt(count / 80.0)
     problem = replace(paper_scenario(count, 0, size=size), fleet=default_fleet(vehicles))
+    before = _cpu_seconds()
+    load = os.getloadavg()[0]
     started = time.perf_counter()
     fleet = plan_fleet(problem, FleetOptions(strategy=strategy))
     elapsed = time.perf_counter() - started
+    cpu = _cpu_seconds() - before
     stats = fleet.stats
     print(f"{count} POIs in {size:.0f} m, K={vehicles}, strategy {strategy or 'auto'}: "
-          f"planned in {elapsed:.2f} s wall (target <= 15 s) on {os.cpu_count()} cores, "
+          f"planned in {elapsed:.2f} s wall (target <= 15 s), {cpu:.2f} s CPU (this process "
+          f"and its workers) on {os.cpu_count()} cores, load average {load:.1f} at the start; "
           f"chosen {fleet.strategy}, worst bound {fleet.max_variance:.2f}")
     for key in ("partition_time_s", "vehicle_planning_times_s", "loop_times_s",
                 "vehicle_bounds", "candidates"):

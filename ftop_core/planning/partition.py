@@ -37,6 +37,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -203,30 +204,24 @@ def tour_conflicts(data: PartitionInput, orders: list[np.ndarray],
     """Sets of POIs (indices) where two vehicles' tours may come closer than the separation.
 
     Each vehicle's shape: the segments between consecutive centres of its tour and its discs.
-    Segments are sampled every ``_CONFLICT_STEP`` m; two samples of different vehicles closer
-    than the separation plus the step, or a sample closer than ``r + separation + step`` to
-    another vehicle's centre, are a conflict: the POIs of both segments (or the disc) are
-    returned together. ``involving``: only conflicts of these vehicles (others' tours are
-    then only looked at near theirs).
+    Segments are sampled every ``_CONFLICT_STEP`` m; a sample of one vehicle closer than the
+    separation plus the step to a sample of another, or closer than ``r + separation + step``
+    to another vehicle's centre, is a conflict: the POIs of both segments (or the disc) are
+    returned together. ``involving``: only conflicts of these vehicles.
     """
     if data.min_separation_m <= 0 or len(orders) < 2:
         return []
-    from .spatial import pairs_within
+    from scipy.spatial import cKDTree
 
-    window = None
-    reach = data.radii.max() + data.min_separation_m + _CONFLICT_STEP
-    if involving is not None:
-        mine = data.centres[np.concatenate([orders[k] for k in involving])]
-        window = (mine.min(axis=0) - reach, mine.max(axis=0) + reach)
-    points, owner, ends = [], [], []
-    for k, order in enumerate(orders):
+    reach = data.min_separation_m + _CONFLICT_STEP
+    disc_reach = float(data.radii.max()) + reach
+    points, ends, boxes = [], [], []
+    for order in orders:
         if order.size < 2:
+            points.append(np.zeros((0, 2)))
+            ends.append(np.zeros((0, 2), dtype=np.intp))
+            boxes.append(None)
             continue
-        if window is not None and k not in involving:
-            inside = np.all((data.centres[order] >= window[0])
-                            & (data.centres[order] <= window[1]), axis=1)
-            if not np.any(inside | np.roll(inside, -1)):
-                continue
         a, b = data.centres[order], data.centres[np.roll(order, -1)]
         length = np.hypot(*(b - a).T)
         steps = np.maximum(1, np.ceil(length / _CONFLICT_STEP)).astype(np.intp)
@@ -234,28 +229,42 @@ def tour_conflicts(data: PartitionInput, orders: list[np.ndarray],
         first = np.cumsum(steps + 1) - (steps + 1)
         fraction = (np.arange(segment.size) - first[segment]) / steps[segment]
         points.append(a[segment] + (b - a)[segment] * fraction[:, None])
-        owner.append(np.full(segment.size, k))
         ends.append(np.column_stack([order[segment], np.roll(order, -1)[segment]]))
-    xy, who, pois = np.concatenate(points), np.concatenate(owner), np.concatenate(ends)
-    labels = np.full(data.count, -1, dtype=np.intp)
-    for k, order in enumerate(orders):
-        labels[order] = k
+        boxes.append((a.min(axis=0) - disc_reach, a.max(axis=0) + disc_reach))
+    trees: dict[int, Any] = {}
+
+    def tree(k: int) -> Any:
+        if k not in trees:
+            trees[k] = cKDTree(points[k])
+        return trees[k]
+
     found: set[frozenset[int]] = set()
-    pairs = pairs_within(xy, data.min_separation_m + _CONFLICT_STEP)
-    i, j = pairs[:, 0], pairs[:, 1]
-    clash = who[i] != who[j]
-    if involving is not None:
-        clash &= np.isin(who[i], involving) | np.isin(who[j], involving)
-    for p, q in zip(i[clash].tolist(), j[clash].tolist(), strict=True):
-        found.add(frozenset((*pois[p].tolist(), *pois[q].tolist())))
-    probe, centre = ball_pairs(data.centres, xy, np.full(xy.shape[0], reach))
-    gap = np.hypot(*(xy[probe] - data.centres[centre]).T)
-    near = (gap < data.radii[centre] + data.min_separation_m + _CONFLICT_STEP) & (
-        labels[centre] != who[probe]) & (labels[centre] >= 0)
-    if involving is not None:
-        near &= np.isin(who[probe], involving) | np.isin(labels[centre], involving)
-    for p, c in zip(probe[near].tolist(), centre[near].tolist(), strict=True):
-        found.add(frozenset((*pois[p].tolist(), c)))
+    mine = range(len(orders)) if involving is None else involving
+    for a in mine:
+        if boxes[a] is None:
+            continue
+        low, high = boxes[a]
+        for b in range(len(orders)):
+            if b == a or boxes[b] is None or (involving is None and b < a):
+                continue
+            if np.any(boxes[b][0] > high) or np.any(boxes[b][1] < low):
+                continue
+            distance, index = tree(a).query(points[b], k=1, distance_upper_bound=reach)
+            close = np.flatnonzero(np.isfinite(distance))
+            if close.size:
+                quads = np.unique(np.column_stack([ends[b][close], ends[a][index[close]]]),
+                                  axis=0)
+                found.update(frozenset(row) for row in quads.tolist())
+            for near, far in ((a, b), (b, a)):  # one's samples near the other's discs
+                centres = data.centres[orders[far]]
+                distance, index = tree(near).query(centres, k=1,
+                                                   distance_upper_bound=disc_reach)
+                close = np.isfinite(distance)
+                close[close] = distance[close] < data.radii[orders[far]][close] + reach
+                hits = np.flatnonzero(close)
+                if hits.size:
+                    rows = np.column_stack([orders[far][hits], ends[near][index[hits]]])
+                    found.update(frozenset(row) for row in np.unique(rows, axis=0).tolist())
     return [set(members) for members in found]
 
 
@@ -497,7 +506,8 @@ def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound,
                          f"each group closer than {data.min_separation_m:g} m kept together")
     separate = data.min_separation_m > 0
     repaired = []
-    for _, name, placed in starts:  # conflicts removed first, then scored again
+    starts.sort(key=lambda item: item[0])
+    for _, name, placed in starts[:3]:  # conflicts removed first, then scored again
         try:
             orders, groups_now, steps = _separate(data, placed, groups, seed)
         except ValueError:
@@ -511,7 +521,7 @@ def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound,
             orders, bounds, more = improve_partition(data, orders, groups_now, judge,
                                                      separate=separate)
             steps += more
-            for _ in range(3):  # better tours of every part, then the search again
+            for _ in range(2):  # better tours of every part, then the search again
                 orders = [_quick_order(data, order, seed, kicks_per_node=2.0)
                           for order in orders]
                 orders, groups_now, repairs = _separate(data, orders, groups_now, seed)
@@ -560,6 +570,9 @@ def _separate(data: PartitionInput, orders: list[np.ndarray], groups: np.ndarray
         moved = _group_labels(labels, groups)
         if not _valid(moved, parts):
             raise ValueError("parts too small")
-        for k in set(labels[moved != labels].tolist()) | set(moved[moved != labels].tolist()):
-            orders[k] = _quick_order(data, np.flatnonzero(moved == k), seed)
+        changed = np.flatnonzero(moved != labels)
+        for k in set(labels[changed].tolist()):  # the tours change only where POIs move
+            orders[k] = _remove(orders[k], changed)
+        for k in set(moved[changed].tolist()):
+            orders[k] = _insert(data, orders[k], changed[moved[changed] == k])
     raise ValueError("conflicts remain")
