@@ -362,3 +362,22 @@ def test_partition_tours_keep_apart_where_a_single_cut_would_cross():
     assert result.closest.guaranteed >= 10.0
     found = independent_min_distance_paths(result, np.random.default_rng(1), offsets=25)
     assert found >= result.closest.guaranteed
+
+
+def test_each_vehicle_flies_within_its_own_limits(field):
+    slow = FleetVehicle("slow", "/slow", v_max=6.0, a_max=5.0, altitude=45.0)
+    fast = FleetVehicle("fast", "/fast")
+    fleet = Fleet((slow, fast), strategy="partition")
+    result = plan_fleet(replace(field, fleet=fleet), FleetOptions(workers=1))
+    by_id = {entry.vehicle.id: entry.plan for entry in result.vehicles}
+    assert (by_id["slow"].v_max, by_id["slow"].a_max) == (6.0, 5.0)
+    assert (by_id["fast"].v_max, by_id["fast"].a_max) == (16.0, 17.3)
+    assert np.allclose(by_id["slow"].trajectory.position(np.linspace(0, 30, 7))[:, 2], 45.0)
+    speed = np.linalg.norm(by_id["slow"].trajectory.sample(
+        np.linspace(0, by_id["slow"].loop_time, 2000)).velocity, axis=1)
+    assert speed.max() <= 6.0 * (1 + 1e-6)
+    # the slow vehicle gets the smaller share of the work
+    assert len(by_id["slow"].poi_ids) < len(by_id["fast"].poi_ids)
+    shared = plan_fleet(replace(field, fleet=replace(fleet, strategy="shared")),
+                        FleetOptions(workers=1))
+    assert all((e.plan.v_max, e.plan.a_max) == (6.0, 5.0) for e in shared.vehicles)

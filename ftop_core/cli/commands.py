@@ -100,6 +100,9 @@ def _summary(problem: Problem, source: str) -> str:
         f"v {v.min():g}-{v.max():g}, f_s {problem.sampling_rate:g} Hz, "
         f"v_max {vehicle.v_max:g} m/s, a_max {vehicle.a_max:g} m/s^2{jerk}, "
         f"altitude {vehicle.altitude:g} m"
+        + ("" if problem.fleet is None else
+           f"; fleet of {len(problem.fleet.vehicles)} ({problem.fleet.strategy}, "
+           f"min separation {problem.fleet.min_separation_m:g} m)")
     )
 
 
