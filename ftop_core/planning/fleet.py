@@ -290,33 +290,93 @@ def _separated(closest: Closest | None, fleet: Fleet) -> str | None:
 # ------------------------------------------------------------------------------ planning
 
 
-def _partition_jobs(problem: Problem, fleet: Fleet, options: FleetOptions,
-                    glue: tuple[tuple[int, int], ...] = (), start: np.ndarray | None = None,
-                    ) -> tuple[list[tuple[Problem, PlanOptions]], list[np.ndarray], dict]:
+def _partition_input(problem: Problem, fleet: Fleet,
+                     glue: tuple[tuple[int, int], ...] = ()) -> PartitionInput:
     own = [v.limits(problem.vehicle) for v in fleet.vehicles]
     homes = [v.home for v in fleet.vehicles]
-    data = PartitionInput(
+    return PartitionInput(
         centres=problem.centres_xy, radii=problem.radii, process_noise=problem.process_noise,
         measurement_noise=problem.measurement_noise, sampling_rate=problem.sampling_rate,
         v_max=np.array([v.v_max for v in own]), a_max=np.array([v.a_max for v in own]),
         homes=(np.array([h[:2] for h in homes], dtype=float)
                if all(h is not None for h in homes) else None),
         min_separation_m=fleet.min_separation_m, glue=glue)
+
+
+def _part_job(problem: Problem, fleet: Fleet, options: FleetOptions, k: int,
+              order: np.ndarray) -> tuple[Problem, PlanOptions]:
+    """Vehicle k's plan() job: its POIs (problem order) and the tour through them."""
+    part = np.sort(order)
+    # each vehicle flies the tour its separation was checked on (positions within its part)
+    tour = tuple(np.searchsorted(part, order).tolist())
+    return (Problem(pois=tuple(problem.pois[int(i)] for i in part),
+                    vehicle=fleet.vehicles[k].limits(problem.vehicle),
+                    sampling_rate=problem.sampling_rate),
+            replace(options.plan_options, visit_order=tour))
+
+
+def _partition_jobs(problem: Problem, fleet: Fleet, options: FleetOptions,
+                    glue: tuple[tuple[int, int], ...] = (), start: np.ndarray | None = None,
+                    ) -> tuple[list[tuple[Problem, PlanOptions]], list[np.ndarray], dict]:
+    data = _partition_input(problem, fleet, glue)
     started = time.perf_counter()
     partition = partition_pois(data, seed=options.seed, start=start)
     info = {"partition_time_s": time.perf_counter() - started,
             "partition_start": partition.method, "partition_moves": partition.steps,
             "partition_glued_pairs": len(glue),
-            "partition_estimated_bounds": [float(b) for b in partition.bounds]}
-    parts = [np.sort(order) for order in partition.orders]
-    # each vehicle flies the tour its separation was checked on (positions within its part)
-    tours = [tuple(np.searchsorted(part, order).tolist())
-             for part, order in zip(parts, partition.orders, strict=True)]
-    jobs = [(Problem(pois=tuple(problem.pois[int(i)] for i in part), vehicle=own[k],
-                     sampling_rate=problem.sampling_rate),
-             replace(options.plan_options, visit_order=tours[k]))
-            for k, part in enumerate(parts)]
-    return jobs, parts, info
+            "partition_estimated_bounds": [float(b) for b in partition.bounds],
+            "partition_orders": partition.orders}
+    jobs = [_part_job(problem, fleet, options, k, order)
+            for k, order in enumerate(partition.orders)]
+    return jobs, [np.sort(order) for order in partition.orders], info
+
+
+def _refined(problem: Problem, fleet: Fleet, options: FleetOptions, runner: _Runner,
+             result: FleetPlan, info: dict) -> FleetPlan | None:
+    """The partition improved once more with each vehicle's estimate scaled to its plan.
+
+    The search judges a part by ``plan()``'s first estimate (dwells at their lower bound);
+    the planned bounds are higher, by a factor that differs between parts (sharper turns,
+    longer dwells). Each vehicle's estimate is scaled by its factor, the worst vehicle's
+    boundary POIs moved again (no move that brings two tours too close) and the changed
+    vehicles planned again. None when nothing moved or the result is not better.
+    """
+    from .partition import improve_partition, planned_bound, separation_groups, tour_conflicts
+
+    data = _partition_input(problem, fleet)
+    orders = [np.asarray(o) for o in info["partition_orders"]]
+    factors = [entry.plan.max_variance / max(planned_bound(data, order, k), 1e-300)
+               for k, (entry, order) in enumerate(zip(result.vehicles, orders, strict=True))]
+
+    def judge(data: PartitionInput, order: np.ndarray, k: int) -> float:
+        return planned_bound(data, order, k) * factors[k]
+
+    moved, _, steps = improve_partition(data, orders, separation_groups(data), judge,
+                                        separate=True)
+    changed = [k for k in range(len(orders)) if set(moved[k].tolist()) != set(orders[k].tolist())]
+    if steps == 0 or not changed:
+        return None
+    from .partition import _quick_order
+
+    better = list(moved)
+    for k in changed:
+        better[k] = _quick_order(data, moved[k], options.seed, kicks_per_node=2.0)
+    if tour_conflicts(data, better):
+        better = moved  # the search's own tours are conflict-free
+    indices = {k: runner.submit(*_part_job(problem, fleet, options, k, better[k]))
+               for k in changed}
+    outcomes = [("ok", entry.plan) for entry in result.vehicles]
+    for k, outcome in zip(indices, runner.gather(list(indices.values())), strict=True):
+        outcomes[k] = outcome
+    try:
+        refined = _partition_plan(problem, fleet, options, [np.sort(o) for o in better],
+                                  outcomes, {**info, "partition_orders": tuple(better),
+                                             "partition_refine_moves": steps})
+    except PlanningError:
+        return None
+    if _separated(refined.closest, fleet) is not None:
+        return None
+    return refined if refined.max_variance < result.max_variance else None
 
 
 def _partition_plan(problem: Problem, fleet: Fleet, options: FleetOptions,
@@ -344,7 +404,8 @@ def _partition_plan(problem: Problem, fleet: Fleet, options: FleetOptions,
         observations=observed, peak_variance=peaks, max_variance=float(peaks.max()),
         sampling_rate=problem.sampling_rate, min_separation_m=fleet.min_separation_m,
         separation_check="paths", closest=closest, common_period=None,
-        stats={**info, "loop_times_s": [p.loop_time for p in plans],
+        stats={**{k: v for k, v in info.items() if k != "partition_orders"},
+               "loop_times_s": [p.loop_time for p in plans],
                "vehicle_bounds": [p.max_variance for p in plans],
                "vehicle_planning_times_s": [p.stats.get("planning_time_s") for p in plans]})
 
@@ -450,7 +511,9 @@ def _partition_candidate(problem: Problem, fleet: Fleet, options: FleetOptions,
         except PlanningError as error:
             return str(error)
         if _separated(result.closest, fleet) is None:
-            return result
+            refined = _refined(problem, fleet, options, runner, result,
+                               {**info, "partition_attempts": attempt + 1})
+            return result if refined is None else refined
         more = _conflict_glue(problem, fleet, result, options.path_spacing)
         if not more:
             break

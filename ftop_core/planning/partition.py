@@ -13,8 +13,10 @@ Method:
    :func:`assign_parts` (min-max bound, then the shortest sum of distances from home).
 3. Local search (:func:`improve_partition`): the worst vehicle's boundary POIs (one of their
    nearest neighbours belongs to another vehicle) are moved to that vehicle, or swapped with
-   one of its POIs; a move is taken when both changed vehicles end below the worst bound
-   (the sorted vector of bounds then falls lexicographically, so the search cannot cycle).
+   one of its POIs; a move is taken when both changed vehicles end below the bound of the
+   vehicle the POIs leave (the sorted vector of bounds then falls lexicographically, so the
+   search cannot cycle). When the worst vehicle has no such move, the next two are tried
+   (POIs flow on towards the least loaded vehicle and make room next to the worst).
    Moves are ranked by a fast proxy and the best few are judged by the planner's own bound
    for the part (:func:`planned_bound`: the exact optimal observations of ``plan()`` for the
    part's tour, its link times at v_max and dwells of at least the physical lower bound).
@@ -53,6 +55,7 @@ __all__ = ["PartitionInput", "Partition", "planned_bound", "proxy_bound", "loop_
 _NEIGHBOURS = 6  # nearest neighbours that decide whether a POI is on a boundary
 _JUDGED = 3  # best proxy moves judged by the planned bound per step
 _MAX_STEPS = 400  # accepted moves, at most
+_SOURCES = 3  # vehicles (by falling bound) whose boundary POIs are tried
 
 
 @dataclass(frozen=True)
@@ -413,13 +416,15 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
     bounds = np.array([judge(data, order, k) for k, order in enumerate(orders)])
     steps = 0
     tiny = 1e-9
-    while steps < max_steps:
-        worst = int(np.argmax(bounds))
+
+    def best_move(worst: int) -> tuple | None:
+        """The first judged move or swap from vehicle ``worst`` that keeps both below it."""
         ceiling = bounds[worst] * (1.0 - tiny)
         own = orders[worst]
         boundary: dict[int, set[int]] = {}  # group -> other vehicles next to it
         for index in own:
-            others = {int(labels[j]) for j in neighbours[index] if labels[j] != worst}
+            others = {int(labels[j]) for j in neighbours[index]
+                      if labels[j] != worst and bounds[labels[j]] < bounds[worst]}
             if others:
                 boundary.setdefault(int(groups[index]), set()).update(others)
         candidates: list[tuple[float, int, np.ndarray, np.ndarray]] = []
@@ -445,7 +450,6 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
                                 proxy_bound(data, swapped_other, other))
                     candidates.append((score, other, swapped_own, swapped_other))
         candidates.sort(key=lambda item: item[0])
-        accepted = None
         judged = checked = 0
         for _, other, new_own, new_other in candidates:
             if judged >= _JUDGED or checked >= 4 * _JUDGED:
@@ -459,7 +463,17 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
             judged += 1
             judged_own, judged_other = judge(data, new_own, worst), judge(data, new_other, other)
             if max(judged_own, judged_other) < ceiling:
-                accepted = (other, new_own, new_other, judged_own, judged_other)
+                return other, new_own, new_other, judged_own, judged_other
+        return None
+
+    while steps < max_steps:
+        # from the worst vehicle first; from the next ones when it is stuck (a move from any
+        # vehicle to a lower one that leaves both below it lowers the sorted bounds too, and
+        # frees room next to the worst)
+        accepted = None
+        for worst in np.argsort(-bounds, kind="stable")[:_SOURCES].tolist():
+            accepted = best_move(worst)
+            if accepted is not None:
                 break
         if accepted is None:
             break
