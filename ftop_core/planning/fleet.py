@@ -341,7 +341,13 @@ def _refined(problem: Problem, fleet: Fleet, options: FleetOptions, runner: _Run
     boundary POIs moved again (no move that brings two tours too close) and the changed
     vehicles planned again. None when nothing moved or the result is not better.
     """
-    from .partition import improve_partition, planned_bound, separation_groups, tour_conflicts
+    from .partition import (
+        improve_partition,
+        judge_budget,
+        planned_bound,
+        separation_groups,
+        tour_conflicts,
+    )
 
     data = _partition_input(problem, fleet)
     orders = [np.asarray(o) for o in info["partition_orders"]]
@@ -352,7 +358,7 @@ def _refined(problem: Problem, fleet: Fleet, options: FleetOptions, runner: _Run
         return planned_bound(data, order, k) * factors[k]
 
     moved, _, steps = improve_partition(data, orders, separation_groups(data), judge,
-                                        separate=True)
+                                        separate=True, max_judged=judge_budget(data))
     changed = [k for k in range(len(orders)) if set(moved[k].tolist()) != set(orders[k].tolist())]
     if steps == 0 or not changed:
         return None

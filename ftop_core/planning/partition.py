@@ -202,45 +202,59 @@ def _quick_order(data: PartitionInput, members: np.ndarray, seed: int,
 _CONFLICT_STEP = 1.0  # m between the points a tour's segments are sampled at
 
 
+def _segment_samples(data: PartitionInput, order: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], Any]:
+    """(points, their segments' end POIs, bounding box, k-d tree) of one tour's segments."""
+    from scipy.spatial import cKDTree
+
+    reach = float(data.radii.max()) + data.min_separation_m + _CONFLICT_STEP
+    a, b = data.centres[order], data.centres[np.roll(order, -1)]
+    length = np.hypot(*(b - a).T)
+    steps = np.maximum(1, np.ceil(length / _CONFLICT_STEP)).astype(np.intp)
+    segment = np.repeat(np.arange(order.size), steps + 1)
+    first = np.cumsum(steps + 1) - (steps + 1)
+    fraction = (np.arange(segment.size) - first[segment]) / steps[segment]
+    points = a[segment] + (b - a)[segment] * fraction[:, None]
+    ends = np.column_stack([order[segment], np.roll(order, -1)[segment]])
+    return points, ends, (a.min(axis=0) - reach, a.max(axis=0) + reach), cKDTree(points)
+
+
 def tour_conflicts(data: PartitionInput, orders: list[np.ndarray],
-                   involving: tuple[int, ...] | None = None) -> list[set[int]]:
+                   involving: tuple[int, ...] | None = None,
+                   cache: dict | None = None) -> list[set[int]]:
     """Sets of POIs (indices) where two vehicles' tours may come closer than the separation.
 
     Each vehicle's shape: the segments between consecutive centres of its tour and its discs.
     Segments are sampled every ``_CONFLICT_STEP`` m; a sample of one vehicle closer than the
     separation plus the step to a sample of another, or closer than ``r + separation + step``
     to another vehicle's centre, is a conflict: the POIs of both segments (or the disc) are
-    returned together. ``involving``: only conflicts of these vehicles.
+    returned together. ``involving``: only conflicts of these vehicles. ``cache``: a dict
+    kept by the caller across calls (the samples of unchanged tours are reused).
     """
     if data.min_separation_m <= 0 or len(orders) < 2:
         return []
-    from scipy.spatial import cKDTree
-
     reach = data.min_separation_m + _CONFLICT_STEP
     disc_reach = float(data.radii.max()) + reach
-    points, ends, boxes = [], [], []
+    cache = {} if cache is None else cache
+    if len(cache) > 256:
+        cache.clear()
+
+    def samples(k: int) -> tuple | None:
+        order = orders[k]
+        if order.size < 2:
+            return None
+        key = order.tobytes()
+        if key not in cache:
+            cache[key] = _segment_samples(data, order)
+        return cache[key]
+
+    boxes = []
     for order in orders:
         if order.size < 2:
-            points.append(np.zeros((0, 2)))
-            ends.append(np.zeros((0, 2), dtype=np.intp))
             boxes.append(None)
             continue
-        a, b = data.centres[order], data.centres[np.roll(order, -1)]
-        length = np.hypot(*(b - a).T)
-        steps = np.maximum(1, np.ceil(length / _CONFLICT_STEP)).astype(np.intp)
-        segment = np.repeat(np.arange(order.size), steps + 1)
-        first = np.cumsum(steps + 1) - (steps + 1)
-        fraction = (np.arange(segment.size) - first[segment]) / steps[segment]
-        points.append(a[segment] + (b - a)[segment] * fraction[:, None])
-        ends.append(np.column_stack([order[segment], np.roll(order, -1)[segment]]))
-        boxes.append((a.min(axis=0) - disc_reach, a.max(axis=0) + disc_reach))
-    trees: dict[int, Any] = {}
-
-    def tree(k: int) -> Any:
-        if k not in trees:
-            trees[k] = cKDTree(points[k])
-        return trees[k]
-
+        c = data.centres[order]
+        boxes.append((c.min(axis=0) - disc_reach, c.max(axis=0) + disc_reach))
     found: set[frozenset[int]] = set()
     mine = range(len(orders)) if involving is None else involving
     for a in mine:
@@ -252,21 +266,22 @@ def tour_conflicts(data: PartitionInput, orders: list[np.ndarray],
                 continue
             if np.any(boxes[b][0] > high) or np.any(boxes[b][1] < low):
                 continue
-            distance, index = tree(a).query(points[b], k=1, distance_upper_bound=reach)
+            points_a, ends_a, _, tree_a = samples(a)
+            points_b, ends_b, _, tree_b = samples(b)
+            distance, index = tree_a.query(points_b, k=1, distance_upper_bound=reach)
             close = np.flatnonzero(np.isfinite(distance))
             if close.size:
-                quads = np.unique(np.column_stack([ends[b][close], ends[a][index[close]]]),
+                quads = np.unique(np.column_stack([ends_b[close], ends_a[index[close]]]),
                                   axis=0)
                 found.update(frozenset(row) for row in quads.tolist())
-            for near, far in ((a, b), (b, a)):  # one's samples near the other's discs
-                centres = data.centres[orders[far]]
-                distance, index = tree(near).query(centres, k=1,
-                                                   distance_upper_bound=disc_reach)
+            for tree, ends, far in ((tree_a, ends_a, b), (tree_b, ends_b, a)):
+                centres = data.centres[orders[far]]  # one's samples near the other's discs
+                distance, index = tree.query(centres, k=1, distance_upper_bound=disc_reach)
                 close = np.isfinite(distance)
                 close[close] = distance[close] < data.radii[orders[far]][close] + reach
                 hits = np.flatnonzero(close)
                 if hits.size:
-                    rows = np.column_stack([orders[far][hits], ends[near][index[hits]]])
+                    rows = np.column_stack([orders[far][hits], ends[index[hits]]])
                     found.update(frozenset(row) for row in np.unique(rows, axis=0).tolist())
     return [set(members) for members in found]
 
@@ -399,12 +414,15 @@ def _insert(data: PartitionInput, order: np.ndarray, members: np.ndarray) -> np.
 
 def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np.ndarray,
                       judge=planned_bound, max_steps: int = _MAX_STEPS,
-                      separate: bool = False) -> tuple[list[np.ndarray], np.ndarray, int]:
+                      separate: bool = False, max_judged: int | None = None,
+                      ) -> tuple[list[np.ndarray], np.ndarray, int]:
     """Moves and swaps of boundary groups from the worst vehicle (module docstring).
 
     ``judge(data, order, vehicle)`` is the bound a move is judged by; with ``separate`` a
     move that makes the two vehicles' tours conflict (:func:`tour_conflicts`) is not taken.
-    Returns the orders, their judged bounds and the number of accepted moves.
+    ``max_judged``: most candidate moves judged in all (a work budget for large problems,
+    where one judgement costs 0.1 s; None: no limit). Returns the orders, their judged bounds
+    and the number of accepted moves.
     """
     parts = len(orders)
     orders = [o.copy() for o in orders]
@@ -416,6 +434,8 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
     bounds = np.array([judge(data, order, k) for k, order in enumerate(orders)])
     steps = 0
     tiny = 1e-9
+    budget = [math.inf if max_judged is None else max_judged]
+    conflict_cache: dict = {}
 
     def best_move(worst: int) -> tuple | None:
         """The first judged move or swap from vehicle ``worst`` that keeps both below it."""
@@ -452,21 +472,22 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
         candidates.sort(key=lambda item: item[0])
         judged = checked = 0
         for _, other, new_own, new_other in candidates:
-            if judged >= _JUDGED or checked >= 4 * _JUDGED:
+            if judged >= _JUDGED or checked >= 2 * _JUDGED or budget[0] <= 0:
                 break
             if separate:
                 checked += 1
                 trial = list(orders)
                 trial[worst], trial[other] = new_own, new_other
-                if tour_conflicts(data, trial, (worst, other)):
+                if tour_conflicts(data, trial, (worst, other), conflict_cache):
                     continue
             judged += 1
+            budget[0] -= 1
             judged_own, judged_other = judge(data, new_own, worst), judge(data, new_other, other)
             if max(judged_own, judged_other) < ceiling:
                 return other, new_own, new_other, judged_own, judged_other
         return None
 
-    while steps < max_steps:
+    while steps < max_steps and budget[0] > 0:
         # from the worst vehicle first; from the next ones when it is stuck (a move from any
         # vehicle to a lower one that leaves both below it lowers the sorted bounds too, and
         # frees room next to the worst)
@@ -484,6 +505,19 @@ def improve_partition(data: PartitionInput, orders: list[np.ndarray], groups: np
         steps += 1
     del parts
     return orders, bounds, steps
+
+
+#: Above this many POIs the local search has a budget of judged moves (:func:`judge_budget`).
+LARGE = 300
+
+
+def judge_budget(data: PartitionInput) -> int | None:
+    """Judged moves per local search: unlimited up to :data:`LARGE` POIs, else 6 per vehicle.
+
+    A judgement (the optimal observations of a part) costs about 0.1 s at 125 POIs a part;
+    the budget keeps 1000 POIs among 8 vehicles within seconds (the first moves gain most).
+    """
+    return None if data.count <= LARGE else 6 * data.vehicles
 
 
 def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound,
@@ -519,6 +553,7 @@ def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound,
         raise ValueError(f"the POIs cannot be split among {parts} vehicles with the discs of "
                          f"each group closer than {data.min_separation_m:g} m kept together")
     separate = data.min_separation_m > 0
+    budget = judge_budget(data)
     repaired = []
     starts.sort(key=lambda item: item[0])
     for _, name, placed in starts[:3]:  # conflicts removed first, then scored again
@@ -533,14 +568,14 @@ def partition_pois(data: PartitionInput, seed: int = 0, judge=planned_bound,
     for _, name, orders, groups_now, steps in repaired[:2 if data.count <= 300 else 1]:
         try:
             orders, bounds, more = improve_partition(data, orders, groups_now, judge,
-                                                     separate=separate)
+                                                     separate=separate, max_judged=budget)
             steps += more
             for _ in range(2):  # better tours of every part, then the search again
                 orders = [_quick_order(data, order, seed, kicks_per_node=2.0)
                           for order in orders]
                 orders, groups_now, repairs = _separate(data, orders, groups_now, seed)
                 orders, bounds, more = improve_partition(data, orders, groups_now, judge,
-                                                         separate=separate)
+                                                         separate=separate, max_judged=budget)
                 steps += repairs + more
                 if not tour_conflicts(data, orders):
                     break
