@@ -67,6 +67,8 @@ class Target:
 
 TARGETS = (
     Target("limits", "ftop_core/mavlink/limits.py", strict=True),
+    # the one place the limits are computed and checked (planner and tracker alike, issue 16)
+    Target("vehicle_limits", "ftop_core/planning/vehicle_limits.py", strict=True),
     Target("frames", "ftop_core/mavlink/frames.py", strict=True),
     Target("setpoint", "ftop_core/mavlink/setpoint.py"),
     Target("flight", "ftop_core/mavlink/flight.py"),
@@ -128,8 +130,9 @@ class Probe:
 
 
 PROBES = (
-    Probe("check_limits accepts 5 % above the limit (issue 22)", "ftop_core/mavlink/limits.py",
-          "limit * (1.0 + TOLERANCE)", "limit * (1.05 + TOLERANCE)",
+    Probe("check_limits accepts 5 % above the limit (issue 22)",
+          "ftop_core/planning/vehicle_limits.py",
+          "cap.limit * (1.0 + TOLERANCE)", "cap.limit * (1.05 + TOLERANCE)",
           ("tests/test_mavlink_limits.py", "tests/test_limit_boundaries.py")),
     Probe("ENU -> NED yaw with the wrong sign", "ftop_core/mavlink/frames.py",
           "return wrap_angle(math.pi / 2.0 - float(yaw_enu))",

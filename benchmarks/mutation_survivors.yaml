@@ -37,18 +37,6 @@
   reason: "equivalent: dtype=None is numpy's default"
 
 # --- kalman.py: update_mean's conversions (the gain is a true division, np.where promotes)
-- file: ftop_core/estimation/kalman.py
-  function: update_mean
-  before: mean = np.asarray(mean, dtype=float)
-  reason: "equivalent: the moved mean is float64 (gain is a true division) and np.where promotes an integer mean to it"
-- file: ftop_core/estimation/kalman.py
-  function: update_mean
-  before: prior = np.asarray(prior, dtype=float)
-  reason: "equivalent: prior / (prior + v) is a true division: float64 for integer priors too"
-- file: ftop_core/estimation/kalman.py
-  function: update_mean
-  before: gain = prior / (prior + np.asarray(measurement_noise, dtype=float))
-  reason: "equivalent: prior is float64 already, the sum with any numeric v is float64"
 
 # --- uncertainty.py
 - file: ftop_core/planning/uncertainty.py
@@ -134,8 +122,8 @@
 # --- planner_settings.py
 - file: ftop_ros/planner_settings.py
   function: resolve_limits
-  before: 'f"g tan(lean_angle_max {vehicle_limits.lean_angle_max or 0:.4g} rad)")],'
-  reason: "cannot change behaviour: the 'or' only applies when the lean angle is unknown, and then its cap is None and the note is never made"
+  before: assert values["v_max"] is not None and values["a_max"] is not None
+  reason: "cannot change behaviour: an internal assertion (v_max and a_max always have a value there: parameters, file or defaults)"
 - file: ftop_ros/planner_settings.py
   function: resolve_limits
   before: assert v_max is not None and a_max is not None and values["altitude"] is not None
@@ -173,37 +161,8 @@
   function: kalman_step
   before: "observed & np.asarray(measured, dtype=bool), values)"
   reason: "equivalent for the documented boolean (or 0/1) flags: & of booleans with 0/1 selects the same POIs"
-- file: ftop_core/estimation/kalman.py
-  function: predict_variance
-  before: "return np.asarray(variance, dtype=float) + ("
-  reason: "equivalent: the added noise is float64 (divided by float(sampling_rate)), so the sum is float64 for integer variances"
-- file: ftop_core/estimation/kalman.py
-  function: predict_variance
-  before: "np.asarray(samples, dtype=float) * np.asarray(process_noise, dtype=float)"
-  reason: "equivalent: the product is divided by float(sampling_rate): float64 whatever the integer inputs"
-- file: ftop_core/estimation/kalman.py
-  function: update_variance
-  before: "prior = np.asarray(prior, dtype=float)"
-  reason: "equivalent: P v / (P + v) is a true division (float64) and np.where promotes an integer prior to it"
-- file: ftop_core/estimation/kalman.py
-  function: update_variance
-  before: "v = np.asarray(measurement_noise, dtype=float)"
-  reason: "equivalent: P v / (P + v) is a true division: float64 for integer v"
 
 # --- limits.py: _max_norm_quadratic's root handling (rewritten on main since: revisit there)
-- file: ftop_core/mavlink/limits.py
-  function: _max_norm_quadratic
-  before: "if np.any(np.abs(cubic) > 0):"
-  after: "if np.any(np.abs(cubic) >= 0):"
-  reason: "equivalent: an all-zero cubic trims to no coefficients and np.roots of nothing is empty: the same candidates"
-- file: ftop_core/mavlink/limits.py
-  function: _max_norm_quadratic
-  before: 'for root in np.roots(np.trim_zeros(cubic, "f")):'
-  reason: "equivalent: trimming trailing zeros too only drops the root s = 0, which the candidates hold already (and 0 < root excludes); 'F' is the same as 'f' to numpy"
-- file: ftop_core/mavlink/limits.py
-  function: _max_norm_quadratic
-  before: "if abs(root.imag) <= 1e-9 * max(1.0, abs(root.real)) and 0 < root.real < length:"
-  reason: "equivalent in practice: the tolerance only decides about roots made complex by rounding, i.e. a double root of d|f|^2/ds, a saddle and not a maximum; the end points are always candidates"
 
 # --- flight.py
 - file: ftop_core/mavlink/flight.py
@@ -224,7 +183,10 @@
   function: FlightController._fly
   before: '"refused" if self._refused else "holding")'
   reason: "cannot change behaviour: the phase argument of the same _hold_from call, which returns at once (no source state)"
-- file: ftop_core/mavlink/flight.py
-  function: FlightController._fly
-  before: 'self._hold_from(now, self._source_state(now), "refused" if self._refused else "holding")'
-  reason: "cannot change behaviour: the same _hold_from call, which returns at once (no source state)"
+
+# --- setpoint.py
+- file: ftop_core/mavlink/setpoint.py
+  function: SetpointEnu.__post_init__
+  before: value = np.array(getattr(self, name), dtype=float).reshape(-1)
+  after: value = np.array(getattr(self, name), dtype=float).reshape(-2)
+  reason: "equivalent: numpy's reshape takes any negative size as the one unknown dimension"

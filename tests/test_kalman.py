@@ -243,3 +243,21 @@ def test_the_new_state_does_not_share_memory_with_the_caller():
     without_values = kalman_step(KalmanState(mean, np.ones(2)), np.ones(2), np.ones(2), 1.0,
                                  [True, True], measured=[True, True])
     assert without_values.state.mean.tolist() == [1.0, 2.0]  # measured but no values: no move
+
+
+def test_flags_are_truth_values_and_unmeasured_values_may_be_none():
+    """Flags given as counts (any non-zero is true); values None where nothing was measured."""
+    state = KalmanState(np.array([0.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0]))
+    noise = (np.ones(3), np.ones(3), 1.0)
+    as_bool = kalman_step(state, *noise, observed=[True, True, False],
+                          measured=[True, True, True], values=[2.0, 4.0, 8.0])
+    as_counts = kalman_step(state, *noise, observed=[2, 1, 0], measured=[1, 2, 3],
+                            values=[2.0, 4.0, 8.0])
+    assert as_counts.state.mean.tolist() == as_bool.state.mean.tolist()
+    assert as_counts.state.variance.tolist() == as_bool.state.variance.tolist()
+    assert as_bool.state.mean.tolist() == [4.0 / 3.0, 8.0 / 3.0, 0.0]
+    none = kalman_step(state, *noise, observed=[True, True, True],
+                       measured=[True, False, False], values=[2.0, None, None])
+    assert none.state.mean.tolist() == [4.0 / 3.0, 0.0, 0.0]
+    assert update_mean([0.0, 1.0], [1.0, 1.0], [1.0, 1.0], [True, False],
+                       [3.0, None]).tolist() == [1.5, 1.0]

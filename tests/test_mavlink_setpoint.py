@@ -91,3 +91,18 @@ def test_autopilot_modes_and_commands():
     assert ARDUPILOT.takeoff(12.5).params[6] == 12.5
     with pytest.raises(ValueError):
         PX4.takeoff(10.0)
+
+
+def test_a_setpoint_holds_float_copies_of_its_vectors_that_nobody_can_change():
+    position = np.array([1.0, 2.0, 3.0])
+    setpoint = SetpointEnu(position, [[4, 5, 6]], (7, 8, 9))  # any shape holding 3 numbers
+    position[0] = 100.0  # the caller's array changes later: the setpoint does not
+    assert setpoint.position.tolist() == [1.0, 2.0, 3.0]
+    for vector in (setpoint.position, setpoint.velocity, setpoint.acceleration):
+        assert vector.dtype == np.float64 and vector.shape == (3,)
+        with pytest.raises(ValueError):
+            vector[0] = 0.0
+    assert setpoint.velocity.tolist() == [4.0, 5.0, 6.0]
+    assert setpoint.acceleration.tolist() == [7.0, 8.0, 9.0]
+    with pytest.raises(ValueError, match="velocity must be 3 finite numbers"):
+        SetpointEnu(position, [1, 2], (7, 8, 9))

@@ -124,3 +124,49 @@ def test_usage_lists_every_parameter_with_default_and_range():
     for spec in PARAMETERS.values():
         assert spec.name in text and spec.range_text() in text
     assert "exit status" in text
+
+
+def test_the_planners_own_jerk_limit_below_the_vehicles_is_kept():
+    vehicle = vehicle_limit_values("ardupilot", 0.0, 0.0, 0.0, 5.0)
+    resolved = resolve_limits(settings(j_max=3.0), ("j_max",), FILE, vehicle)
+    assert resolved.vehicle.j_max == 3.0 and resolved.sources["j_max"] == "parameter"
+    capped = resolve_limits(settings(j_max=8.0), ("j_max",), FILE, vehicle)
+    assert capped.vehicle.j_max == 5.0 and capped.sources["j_max"] == "vehicle"
+
+
+def test_endurance_from_parameters_and_from_the_file_reaches_the_resolved_limits():
+    from dataclasses import replace
+
+    from ftop_core.planning.problem import Endurance
+
+    explicit = ("endurance_s", "reserve", "base_x", "turnaround_s")
+    chosen = settings(endurance_s=600.0, reserve=0.3, base_x=-20.0, turnaround_s=90.0)
+    resolved = resolve_limits(chosen, explicit, FILE, None)
+    assert resolved.endurance_source == "parameter"
+    assert resolved.endurance == Endurance(endurance_s=600.0, reserve=0.3,
+                                           base=(-20.0, 0.0, 0.0), turnaround_s=90.0)
+    with_file = replace(FILE, endurance=Endurance(endurance_s=900.0, reserve=0.25,
+                                                  base=(5.0, 6.0, 0.0), turnaround_s=60.0))
+    from_file = resolve_limits(settings(), (), with_file, None)
+    assert from_file.endurance_source == "file"
+    assert from_file.endurance == with_file.endurance
+    # A parameter that was set overrides the file's value, the rest stay the file's.
+    mixed = resolve_limits(settings(reserve=0.1), ("reserve",), with_file, None)
+    assert mixed.endurance == replace(with_file.endurance, reserve=0.1)
+    # endurance_s set to 0: no sorties, whatever the file says.
+    none = resolve_limits(settings(endurance_s=0.0), ("endurance_s",), with_file, None)
+    assert none.endurance is None and none.endurance_source == ""
+    assert resolve_limits(settings(), (), FILE, None).endurance is None
+
+
+def test_endurance_is_zero_or_at_least_the_smallest_sortie():
+    from ftop_core.planning.problem import RANGES
+
+    low = RANGES["endurance_s"].low
+    assert settings(endurance_s=0.0).values["endurance_s"] == 0.0
+    assert settings(endurance_s=low).values["endurance_s"] == low
+    for bad in (math.nextafter(low, 0.0), 1.0, 0.5):
+        with pytest.raises(ValueError) as error:
+            settings(endurance_s=bad)
+        assert str(error.value) == (f"endurance_s: must be 0 (no sorties) or >= {low:g} s, "
+                                    f"got {bad!r}")

@@ -117,3 +117,32 @@ def test_a_missing_parameter_is_a_key_error_naming_it():
     del values["stale_timeout_s"]
     with pytest.raises(KeyError, match="stale_timeout_s"):
         settings_from_parameters(values)
+
+
+def test_a_signing_key_file_and_a_vehicle_system_id_reach_the_settings(tmp_path):
+    key = tmp_path / "vehicle.key"
+    key.write_bytes(bytes(range(1, 33)))
+    key.chmod(0o600)
+    settings = settings_from_parameters(defaults(signing_key_file=f"  {key}  ",
+                                                 vehicle_system_id=42))
+    assert settings.signing_key_file == str(key)  # stripped of the blanks around it
+    assert settings.vehicle_system_id == 42
+    unsigned = settings_from_parameters(defaults())
+    assert unsigned.signing_key_file == "" and unsigned.vehicle_system_id == 0
+
+
+@pytest.mark.parametrize("how, expected", [
+    ("missing", "does not exist"),
+    ("readable by others", "lets others read"),
+    ("short", "32"),
+])
+def test_a_bad_signing_key_file_is_refused_naming_the_parameter(tmp_path, how, expected):
+    key = tmp_path / "vehicle.key"
+    if how != "missing":
+        key.write_bytes(bytes(range(1, 33)) if how != "short" else b"\x01" * 31)
+        key.chmod(0o644 if how == "readable by others" else 0o600)
+    with pytest.raises(ValueError) as error:
+        settings_from_parameters(defaults(signing_key_file=str(key)))
+    message = str(error.value)
+    assert message.startswith("signing_key_file: ") and expected in message, message
+    assert str(key) in message

@@ -73,18 +73,17 @@ def predict_variance(
         sampling_rate: f_s, Hz.
         samples: number of sample intervals (>= 0).
     """
-    return np.asarray(variance, dtype=float) + (
-        np.asarray(samples, dtype=float) * np.asarray(process_noise, dtype=float)
-        / float(sampling_rate)
-    )
+    # numpy arrays of any numbers; the true division makes the result float64
+    return np.add(variance, np.multiply(samples, process_noise) / float(sampling_rate))
 
 
 def update_variance(
     prior: np.ndarray, measurement_noise: np.ndarray, observed: np.ndarray
 ) -> np.ndarray:
     """Posterior variance (Eq. 12): ``P v / (P + v)`` where observed, ``P`` elsewhere."""
-    prior = np.asarray(prior, dtype=float)
-    v = np.asarray(measurement_noise, dtype=float)
+    prior = np.asarray(prior)
+    v = np.asarray(measurement_noise)
+    # the true division is float64; np.where promotes an unobserved integer prior to it
     return np.where(observed, prior * v / (prior + v), prior)
 
 
@@ -99,9 +98,8 @@ def update_mean(
 
     ``values`` may hold anything (NaN, say) where ``measured`` is False.
     """
-    mean = np.asarray(mean, dtype=float)
-    prior = np.asarray(prior, dtype=float)
-    gain = prior / (prior + np.asarray(measurement_noise, dtype=float))
+    mean = np.asarray(mean)
+    gain = np.divide(prior, np.add(prior, measurement_noise))  # float64: a true division
     with np.errstate(invalid="ignore"):
         moved = mean + gain * (np.asarray(values, dtype=float) - mean)
     return np.where(measured, moved, mean)

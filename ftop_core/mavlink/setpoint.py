@@ -65,9 +65,11 @@ class SetpointEnu:
 
     def __post_init__(self) -> None:
         for name in ("position", "velocity", "acceleration"):
-            value = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            # a copy of its own, read-only: the setpoint is a value, not a view of the caller's
+            value = np.array(getattr(self, name), dtype=float).reshape(-1)
             if value.shape != (3,) or not np.all(np.isfinite(value)):
                 raise ValueError(f"setpoint {name} must be 3 finite numbers, got {value!r}")
+            value.flags.writeable = False
             object.__setattr__(self, name, value)
         if self.yaw is not None and not math.isfinite(self.yaw):
             raise ValueError(f"setpoint yaw must be finite, got {self.yaw}")
