@@ -405,7 +405,13 @@ class TrackerNode(Node):
     def _publish_pose(self, record: TickRecord) -> None:
         telemetry, vehicle = record.telemetry, record.vehicle
         assert vehicle is not None and vehicle.position is not None
-        age = max(0.0, telemetry.time - (telemetry.position_time or telemetry.time))
+        # stamped when the autopilot measured it: its time_boot_ms mapped onto the link clock
+        # (ftop_core.mavlink.clock, TIMESYNC or the messages' own times), then onto the node
+        # clock by the age at this tick; the arrival time only where no mapping exists yet
+        measured = telemetry.position_measured
+        if measured is None:
+            measured = telemetry.position_time or telemetry.time
+        age = max(0.0, telemetry.time - measured)
         header = self._header(record.time - age)
         pose = PoseStamped(header=header)
         position = vehicle.position

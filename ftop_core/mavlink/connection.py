@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from .clock import AutopilotClock, ClockFit
 from .link_guard import LinkGuard, LinkSecurity
 from .protocol import (
     MAV_AUTOPILOT_INVALID,
@@ -68,6 +69,7 @@ from .setpoint import SetpointNed, position_target_fields
 __all__ = [
     "DEFAULT_MESSAGE_RATES",
     "CommandResult",
+    "KinematicSample",
     "MavlinkLink",
     "ParameterResult",
     "PositionTarget",
@@ -146,6 +148,21 @@ class ParameterResult:
 
 
 @dataclass(frozen=True)
+class KinematicSample:
+    """One LOCAL_POSITION_NED or ATTITUDE as the autopilot stamped it (for estimators).
+
+    ``kind``: ``position`` (``values``: vx, vy, vz m/s NED) or ``attitude`` (roll, pitch, yaw
+    rad); ``boot_time``: its ``time_boot_ms`` in s; ``measured``: that time on the link clock
+    (:class:`.clock.AutopilotClock`), s.
+    """
+
+    kind: str
+    boot_time: float
+    measured: float
+    values: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class PositionTarget:
     """The vehicle's POSITION_TARGET_LOCAL_NED echo (what it accepted), NED."""
 
@@ -178,9 +195,15 @@ class Telemetry:
     position_ned: np.ndarray | None = None
     velocity_ned: np.ndarray | None = None
     position_time: float | None = None
+    #: When the autopilot measured the position (its time_boot_ms mapped through the
+    #: autopilot clock onto the link clock, s); the arrival time where no mapping exists.
+    position_measured: float | None = None
+    position_boot_time: float | None = None  # time_boot_ms of the position, s
     attitude: tuple[float, float, float] | None = None  # roll, pitch, yaw (rad, FRD in NED)
     body_rates: tuple[float, float, float] | None = None  # rad/s, FRD
     attitude_time: float | None = None
+    attitude_measured: float | None = None  # as position_measured
+    clock: ClockFit | None = None  # the autopilot clock's current fit
     target: PositionTarget | None = None
     target_time: float | None = None
     statustexts: tuple[tuple[float, int, str], ...] = ()
@@ -246,6 +269,8 @@ class MavlinkLink:
             why (never silently).
         guard: signing and the vehicle's source (:class:`.link_guard.LinkGuard`); None: an
             unsigned link that locks on the first flight controller heard.
+        timesync_period: TIMESYNC requests to the vehicle this often while the link is up, s
+            (their answers and the messages' time_boot_ms feed :attr:`autopilot_clock`).
     """
 
     def __init__(
@@ -268,6 +293,7 @@ class MavlinkLink:
         clock: Callable[[], float] = time.monotonic,
         thread_priority: int = 0,
         guard: LinkGuard | None = None,
+        timesync_period: float = 0.5,
     ) -> None:
         self.url = validate_url(url)
         self.guard = guard if guard is not None else LinkGuard()
@@ -297,6 +323,13 @@ class MavlinkLink:
         self._parameter_timeout = float(parameter_timeout)
         self._parameter_attempts = int(parameter_attempts)
         self._clock = clock
+        if not (math.isfinite(timesync_period) and timesync_period > 0):
+            raise ValueError(f"timesync_period must be > 0, got {timesync_period}")
+        self._timesync_period = float(timesync_period)
+        #: The autopilot's boot time mapped onto the link clock (written by the I/O thread).
+        self.autopilot_clock = AutopilotClock()
+        self._timesync_sent: collections.OrderedDict[int, float] = collections.OrderedDict()
+        self._samples: collections.deque[KinematicSample] = collections.deque(maxlen=1000)
 
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -412,6 +445,13 @@ class MavlinkLink:
             self._results.clear()
         return results
 
+    def take_samples(self) -> list[KinematicSample]:
+        """Positions and attitudes received since the last call (oldest first; at most 1000)."""
+        samples = []
+        while self._samples:
+            samples.append(self._samples.popleft())
+        return samples
+
     def parameter(self, name: str) -> float | None:
         """Last value of a parameter the vehicle sent (asked for or broadcast), else None."""
         with self._lock:
@@ -455,13 +495,14 @@ class MavlinkLink:
         now = self._clock()
         next_tick = now
         next_heartbeat = now
+        next_timesync = now
         next_connect = now
         while not self._stop.is_set():
             now = self._clock()
             if self._connection is None and now >= next_connect:
                 self._open()
                 next_connect = now + self._reconnect_interval
-            deadlines = [next_heartbeat, self._next_timeout(now)]
+            deadlines = [next_heartbeat, next_timesync, self._next_timeout(now)]
             if self._on_tick is not None:
                 deadlines.append(next_tick)
             if self._connection is None:
@@ -489,6 +530,9 @@ class MavlinkLink:
             if now >= next_heartbeat:
                 self._send_heartbeat()
                 next_heartbeat = max(next_heartbeat + self._heartbeat_period, now)
+            if now >= next_timesync:
+                self._send_timesync(now)
+                next_timesync = max(next_timesync + self._timesync_period, now)
             self._check_link(now)
             self._check_timeouts(now)
             if self._on_tick is not None and now >= next_tick:
@@ -614,22 +658,34 @@ class MavlinkLink:
         elif source[1] != vehicle[1]:
             return
         elif kind == "LOCAL_POSITION_NED":
+            boot, measured = self._measured(message, now)
+            velocity = (float(message.vx), float(message.vy), float(message.vz))
+            self._samples.append(KinematicSample("position", boot, measured, velocity))
             with self._lock:
                 self._fields.update(
                     position_ned=np.array([message.x, message.y, message.z], dtype=float),
-                    velocity_ned=np.array([message.vx, message.vy, message.vz], dtype=float),
+                    velocity_ned=np.array(velocity, dtype=float),
                     position_time=now,
+                    position_measured=measured,
+                    position_boot_time=boot,
+                    clock=self.autopilot_clock.fit(),
                 )
         elif kind == "ATTITUDE":
+            boot, measured = self._measured(message, now)
+            attitude = (float(message.roll), float(message.pitch), float(message.yaw))
+            self._samples.append(KinematicSample("attitude", boot, measured, attitude))
             with self._lock:
                 self._fields.update(
-                    attitude=(float(message.roll), float(message.pitch), float(message.yaw)),
+                    attitude=attitude,
                     body_rates=(
                         float(message.rollspeed), float(message.pitchspeed),
                         float(message.yawspeed),
                     ),
                     attitude_time=now,
+                    attitude_measured=measured,
                 )
+        elif kind == "TIMESYNC":
+            self._on_timesync(message, now)
         elif kind == "EXTENDED_SYS_STATE":
             with self._lock:
                 self._fields["landed_state"] = int(message.landed_state)
@@ -650,9 +706,43 @@ class MavlinkLink:
             with self._lock:
                 self._statustexts.append((now, int(message.severity), str(text).rstrip("\0")))
 
+    def _measured(self, message: Any, now: float) -> tuple[float, float]:
+        """(time_boot_ms in s, when it was measured on the link clock) of a message.
+
+        The autopilot clock's mapping, never later than the arrival and, if the mapping puts it
+        more than 0.5 s before the arrival (a fit not to be trusted), the arrival.
+        """
+        boot = int(message.time_boot_ms) * 1e-3
+        self.autopilot_clock.add_message(boot, now)
+        measured = self.autopilot_clock.to_local(boot)
+        if measured is None or not now - 0.5 <= measured:
+            return boot, now
+        return boot, min(measured, now)
+
+    def _send_timesync(self, now: float) -> None:
+        """A TIMESYNC request (tc1 0, ts1 our link clock in ns) to the vehicle."""
+        if not self._link_up:
+            return
+        ts1 = max(1, int(round(now * 1e9)))
+        self._timesync_sent[ts1] = now
+        while len(self._timesync_sent) > 16:
+            self._timesync_sent.popitem(last=False)
+        self._send(lambda mav: mav.timesync_send(0, ts1))  # this dialect: no target fields
+
+    def _on_timesync(self, message: Any, now: float) -> None:
+        """An answer to one of our TIMESYNC requests (requests from the vehicle are ignored)."""
+        tc1, ts1 = int(message.tc1), int(message.ts1)
+        sent = self._timesync_sent.pop(ts1, None)
+        if tc1 <= 0 or sent is None:
+            return
+        self.autopilot_clock.add_timesync(tc1 * 1e-9, sent, now)
+
     def _set_link(self, up: bool, now: float) -> None:
         if up == self._link_up:
             return
+        if up:
+            self.autopilot_clock.reset()
+            self._timesync_sent.clear()
         with self._lock:
             self._link_up = up
             self._link_up_since = now if up else None

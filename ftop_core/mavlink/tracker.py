@@ -51,7 +51,12 @@ def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
     if telemetry.position_ned is not None and telemetry.position_time is not None:
         position = ned_to_enu(telemetry.position_ned)
         velocity = ned_to_enu(telemetry.velocity_ned)
-        age = max(0.0, telemetry.time - telemetry.position_time)
+        # the age since the autopilot measured it (its time_boot_ms through the autopilot
+        # clock), not since it arrived: the reference is sampled where the vehicle was then
+        measured = telemetry.position_measured
+        if measured is None:
+            measured = telemetry.position_time
+        age = max(0.0, telemetry.time - measured)
     yaw = yaw_ned_to_enu(telemetry.attitude[2]) if telemetry.attitude is not None else None
     target = telemetry.target
     return VehicleView(
