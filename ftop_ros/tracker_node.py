@@ -61,6 +61,7 @@ from std_msgs.msg import Header
 
 from ftop_core.mavlink.autopilot import AUTOPILOT_CHOICES
 from ftop_core.mavlink.connection import validate_url
+from ftop_core.mavlink.feedforward import FEEDFORWARD_MODES, Feedforward
 from ftop_core.mavlink.flight import EXIT_ACTIONS, PHASES, FlightConfig, TrackerStatus
 from ftop_core.mavlink.frames import (
     attitude_ned_to_enu_quaternion,
@@ -130,6 +131,12 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                  True),
     "setpoint_lead_s": (0.0, "Send the trajectory's state this far ahead, s, to make up for "
                         "the autopilot's response delay (0: none).", float_range(0.0, 2.0), False),
+    "acceleration_feedforward": ("auto", "auto (compensated on PX4, plain otherwise), plain "
+                                 "(the trajectory's acceleration as it is) or compensated "
+                                 "(horizontal (1 + MPC_XY_VEL_D_ACC) a + c v: PX4's velocity "
+                                 "loop D term on the measured acceleration and the airframe's "
+                                 "drag c, estimated in flight; see docs/flying.md).", None,
+                                 False),
     "setpoint_thread_priority": (0, "SCHED_FIFO priority of the MAVLink I/O thread that sends "
                                  "the setpoints, 1..99, so they leave on time when other "
                                  "processes saturate the CPU (needs CAP_SYS_NICE or an rtprio "
@@ -172,7 +179,8 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         ):
             raise ValueError(f"{name}: expected a finite number, got {value!r}")
     choices = {"autopilot": AUTOPILOT_CHOICES, "yaw_mode": YAW_MODES,
-               "limits_check": LIMIT_CHECK_MODES, "on_exit": EXIT_ACTIONS}
+               "limits_check": LIMIT_CHECK_MODES, "on_exit": EXIT_ACTIONS,
+               "acceleration_feedforward": FEEDFORWARD_MODES}
     for name, allowed in choices.items():
         if values[name] not in allowed:
             raise ValueError(f"{name}: {values[name]!r} is not one of {', '.join(allowed)}")
@@ -196,6 +204,7 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         yaw_mode=values["yaw_mode"],
         setpoint_period=1.0 / float(values["setpoint_rate_hz"]),
         setpoint_lead=float(values["setpoint_lead_s"]),
+        acceleration_feedforward=values["acceleration_feedforward"],
     )
     return TrackerSettings(
         mavlink_url=values["mavlink_url"],
@@ -246,6 +255,7 @@ class TrackerNode(Node):
         guard = LinkGuard(key, vehicle_system_id=settings.vehicle_system_id)
         del key
         self._security_logged: tuple | None = None
+        self._feedforward_logged: Feedforward | None = None
         self.tracker = Tracker(
             settings.mavlink_url,
             system_id=settings.system_id,
@@ -397,6 +407,7 @@ class TrackerNode(Node):
             self._last_position_time = telemetry.position_time
             self._publish_pose(record)
         self._publish_state(record, status)
+        self._log_feedforward()
         limits = status.vehicle_limits
         if limits is not None and limits is not self._limits_published:
             self._limits_published = limits
@@ -482,6 +493,21 @@ class TrackerNode(Node):
         state.vehicle_address = security.vehicle_address
         state.link_security = security.diagnosis(status.link_up)
         self._state_pub.publish(state)
+
+    def _log_feedforward(self) -> None:
+        """Say which acceleration feed-forward is sent, when it changes (drag: by 0.05 1/s)."""
+        current = self.tracker.feedforward()
+        logged: Feedforward | None = self._feedforward_logged
+        if logged is not None and (current.mode, current.derivative_gain) == (
+            logged.mode, logged.derivative_gain
+        ) and abs(current.drag - logged.drag) < 0.05:
+            return
+        self._feedforward_logged = current
+        estimator = self.tracker.drag_estimator
+        self.get_logger().info(
+            f"acceleration feed-forward {current.describe()}"
+            + (f" (drag from {estimator.samples} samples, weight {estimator.weight:.0f} m^2/s)"
+               if current.mode == "compensated" else ""))
 
     def _log_security(self, security: LinkSecurity, link_up: bool) -> None:
         """A warning when messages start being dropped or ignored, or the link cannot verify."""

@@ -19,7 +19,8 @@ settings.register_profile("mutation", derandomize=True, database=None, deadline=
 # the other tests that run nodes or MAVLink peers in real time, and (unmarked) pure computation.
 SITL_MODULES = frozenset({"test_signing_sitl", "test_system_sitl", "test_tracker_sitl"})
 ROS_MODULES = frozenset({
-    "test_autopilot_clock", "test_demo", "test_estimator_node", "test_interfaces_doc", "test_launcher",
+    "test_autopilot_clock", "test_demo", "test_estimator_node", "test_interfaces_doc",
+    "test_launcher",
     "test_mavlink_connection", "test_mavlink_endpoints", "test_mavlink_flight",
     "test_mavlink_link_guard", "test_planner_follows_tracker", "test_planner_node",
     "test_planner_node_fuzz", "test_ros_domains", "test_ros_messages",

@@ -244,9 +244,8 @@ def px4_sitl(scratch: Path) -> Iterator[Vehicle]:
             name="px4", autopilot="px4", mavlink_url=f"udpin:127.0.0.1:{port}",
             alternate_url=None, observer_url="udpin:127.0.0.1:14550", guided_mode="OFFBOARD",
             kill_effect="fails_safe", process=process, scratch=scratch,
-            # PX4's SIH quadrotor (2.8 m across) answers setpoints about 0.45 s late
-            # (measured: velocity lags the setpoint stream by 0.45-0.55 s).
-            tracker_parameters={"setpoint_lead_s": 0.45},
+            # no lead: the tracker's defaults (acceleration_feedforward auto) make up for
+            # PX4's velocity-loop D term and SIH's drag, the causes of its ~0.45 s lag
             limits=(12.0, 5.0), rejoins_without_auto_start=False, log=log,
         )
     finally:

@@ -60,6 +60,7 @@ from .autopilot import (
     autopilot_named,
 )
 from .connection import CommandResult
+from .feedforward import FEEDFORWARD_MODES
 from .limits import (
     LIMIT_CHECK_MODES,
     LimitViolation,
@@ -124,6 +125,9 @@ class FlightConfig:
         setpoint_lead: each setpoint is the trajectory's state this far ahead, s, to make up
             for the autopilot's response delay (0: none). Tracking errors are always measured
             against the trajectory at the time of the measurement.
+        acceleration_feedforward: ``auto`` (``compensated`` on PX4, ``plain`` otherwise),
+            ``plain`` (the trajectory's acceleration as it is) or ``compensated`` (corrected
+            for the velocity loop's D term and the estimated drag: :mod:`.feedforward`).
     """
 
     autopilot: str = "auto"
@@ -146,11 +150,16 @@ class FlightConfig:
     airborne_altitude: float = 1.0
     setpoint_lead: float = 0.0
     state_timeout: float = 2.0
+    acceleration_feedforward: str = "auto"
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_CHOICES:
             raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOT_CHOICES)}, "
                              f"got {self.autopilot!r}")
+        if self.acceleration_feedforward not in FEEDFORWARD_MODES:
+            raise ValueError(f"acceleration_feedforward must be one of "
+                             f"{', '.join(FEEDFORWARD_MODES)}, got "
+                             f"{self.acceleration_feedforward!r}")
         if self.limits_check not in LIMIT_CHECK_MODES:
             raise ValueError(f"limits_check must be refuse or warn, got {self.limits_check!r}")
         if self.yaw_mode not in YAW_MODES:
@@ -397,6 +406,11 @@ class FlightController:
     def exit_status(self) -> ExitStatus:
         """Whether the on-exit action finished, and whether the vehicle confirmed it."""
         return self._exit_status
+
+    @property
+    def autopilot(self) -> Autopilot | None:
+        """The flavour being commanded (detected or configured), None before it is known."""
+        return self._autopilot
 
     @property
     def vehicle_limits(self) -> VehicleLimitValues | None:

@@ -9,6 +9,10 @@ not delay the setpoint stream), and returns the step's setpoint to the link, whi
 SET_POSITION_TARGET_LOCAL_NED. Each tick ends with a :class:`TickRecord` for the caller (the
 node publishes pose, setpoint, tracking error and state from it).
 
+The setpoint's acceleration goes through :class:`.feedforward.Feedforward` (``auto``: corrected
+on PX4 for its velocity loop's D term, MPC_XY_VEL_D_ACC read from the vehicle, and the drag
+that :class:`.feedforward.DragEstimator` finds in the autopilot's stamped telemetry).
+
 Thread-safe methods: :meth:`Tracker.submit_trajectory`, :meth:`Tracker.set_stale`,
 :meth:`Tracker.report_error`, :meth:`Tracker.update_config`,
 :meth:`Tracker.request_exit`, :meth:`Tracker.exit_status`, :meth:`Tracker.latest`.
@@ -20,9 +24,10 @@ import collections
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .connection import DEFAULT_MESSAGE_RATES, MavlinkLink, ParameterResult, Telemetry
+from .feedforward import DragEstimator, Feedforward, TelemetryDrag
 from .flight import (
     ApproachOutcome,
     ApproachRequest,
@@ -39,7 +44,10 @@ from .manoeuvres import plan_approach
 from .schedule import ScheduledTrajectory
 from .setpoint import SetpointEnu, SetpointNed, to_ned
 
-__all__ = ["TickRecord", "Tracker", "vehicle_view"]
+__all__ = ["PX4_DERIVATIVE_GAIN", "TickRecord", "Tracker", "vehicle_view"]
+
+#: PX4's velocity-loop D gain on the measured acceleration (v1.16 default 0.2).
+PX4_DERIVATIVE_GAIN = "MPC_XY_VEL_D_ACC"
 
 
 def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
@@ -183,6 +191,10 @@ class Tracker:
         #: (tick start, bytes written) of the last 2000 setpoints, link clock (benchmarks).
         self.sent_times: collections.deque[tuple[float, float]] = collections.deque(maxlen=2000)
         self._worker = _ApproachWorker()
+        self._drag = TelemetryDrag(DragEstimator())
+        self._derivative_gain: float | None = None  # MPC_XY_VEL_D_ACC once read
+        self._gain_session: int | None = None
+        self._feedforward = Feedforward()
         self.link = MavlinkLink(
             url,
             system_id=system_id,
@@ -233,6 +245,15 @@ class Tracker:
         """The on-exit action's progress (thread-safe)."""
         return self._exit_status
 
+    def feedforward(self) -> Feedforward:
+        """The acceleration feed-forward in use (thread-safe snapshot)."""
+        return self._feedforward
+
+    @property
+    def drag_estimator(self) -> DragEstimator:
+        """The drag estimator (read its ``coefficient`` and ``weight``; I/O thread writes)."""
+        return self._drag.estimator
+
     def latest(self) -> TickRecord | None:
         """The last tick's record (thread-safe)."""
         return self._latest
@@ -244,6 +265,7 @@ class Tracker:
         now = self._clock()
         telemetry = self.link.telemetry()
         vehicle = vehicle_view(telemetry, self.config.fresh_age)
+        self._update_feedforward(vehicle)
         if self._exit_request is not None:
             self._controller.request_exit(self._exit_request)
         results = [r for r in self.link.take_command_results() if r.token in self._tokens]
@@ -283,7 +305,42 @@ class Tracker:
             self._on_tick(record)
         if step.setpoint is None:
             return None
-        return to_ned(step.setpoint)
+        return to_ned(self._with_feedforward(step.setpoint))
+
+    def _update_feedforward(self, vehicle: VehicleView | None) -> None:
+        """Feed the drag estimator; resolve the mode; read MPC_XY_VEL_D_ACC once per link."""
+        for sample in self.link.take_samples():
+            if sample.kind == "attitude":
+                self._drag.add_attitude(sample.boot_time, sample.values)
+            else:
+                self._drag.add_velocity(sample.boot_time, sample.values)
+        autopilot = self._controller.autopilot
+        wanted = self.config.acceleration_feedforward
+        compensated = wanted == "compensated" or (
+            wanted == "auto" and autopilot is not None and autopilot.name == "px4")
+        if not compensated:
+            self._feedforward = Feedforward()
+            return
+        if autopilot is not None and autopilot.name == "px4" and vehicle is not None and (
+            self._gain_session != vehicle.session
+        ):
+            self._gain_session = vehicle.session
+            self.link.request_parameters([PX4_DERIVATIVE_GAIN], self._gain_read)
+        gain = self._derivative_gain if autopilot is not None and autopilot.name == "px4" else 0.0
+        self._feedforward = Feedforward("compensated", float(gain or 0.0),
+                                        self._drag.estimator.coefficient)
+
+    def _gain_read(self, result: ParameterResult) -> None:
+        value = result.values.get(PX4_DERIVATIVE_GAIN)
+        if value is not None and 0.0 <= value <= 2.0:
+            self._derivative_gain = float(value)
+
+    def _with_feedforward(self, setpoint: SetpointEnu) -> SetpointEnu:
+        feedforward = self._feedforward
+        if setpoint.position_only or feedforward.mode != "compensated":
+            return setpoint
+        return replace(setpoint, acceleration=feedforward.apply(setpoint.acceleration,
+                                                                setpoint.velocity))
 
     def _sent(self, setpoint: object, sent_at: float) -> None:
         del setpoint
