@@ -55,6 +55,8 @@ import numpy as np
 
 from ..errors import PlanningError
 from . import tour as _tour
+from .detours import Detours
+from .free_space import FreeDisc, FreeSpace, zone_distance
 from .gka import GkaInput, GkaResult, greedy_knockdown, optimal_observations
 from .observability import region_intervals, worst_phase_bound
 from .planfile import Plan, Slowdown
@@ -79,7 +81,7 @@ from .region import (
     transplant,
 )
 from .sorties import plan_sorties
-from .tour import TourGeometry, tour_geometry, visit_order
+from .tour import TourGeometry, path_tour_geometry, tour_geometry, visit_order, visit_order_matrix
 from .trajectory import LineSegment, SplineSegment, Trajectory
 
 __all__ = ["PlanOptions", "ProgressCallback", "plan", "tour_regions", "turn_speeds"]
@@ -127,6 +129,8 @@ class PlanOptions:
         workers: processes for the region searches. None (default): all cores (at most 4),
             but only when the calling process has a single thread (fork is then safe);
             1: in this process.
+        compare_without_zones: with zones, also plan the problem without them and report
+            its loop time (``stats["zones"]["loop_time_without_zones_s"]``).
     """
 
     observations: str = "exact"
@@ -138,6 +142,7 @@ class PlanOptions:
     turn_speed_factor: float | None = 1.3
     fallback_fractions: tuple[float, ...] = (0.75, 0.5, 0.35, 0.25)
     workers: int | None = None
+    compare_without_zones: bool = True
 
     def __post_init__(self) -> None:
         if self.observations not in ("exact", "gka"):
@@ -596,6 +601,7 @@ def _snap_loop(
 def _build_trajectory(
     problem: Problem, geometry: TourGeometry, regions: list[Region],
     solutions: list[RegionSolution], period: float, speeds: np.ndarray,
+    detours: Detours | None = None,
 ) -> Trajectory:
     altitude = problem.vehicle.altitude
     segments: list[LineSegment | SplineSegment] = []
@@ -622,6 +628,13 @@ def _build_trajectory(
         else:
             segments.append(spline(solution, clock, poi_id))
             clock += solution.duration
+        if detours is not None and geometry.links[k] is not None:
+            bent = detours.spline(k, float(speeds[k]))
+            points = np.column_stack([bent.control_points,
+                                      np.full(bent.control_points.shape[0], altitude)])
+            segments.append(SplineSegment(clock, bent.duration, bent.dt, points))
+            clock += bent.duration
+            continue
         link = float(geometry.link_length[k]) / float(speeds[k])
         if link > 0:
             start = np.array([*geometry.exit[k], altitude])
@@ -672,7 +685,7 @@ def _max_observations(regions: list[Region], rate: float) -> np.ndarray:
 def _plan_at_speeds(
     problem: Problem, options: PlanOptions, geometry: TourGeometry, speeds: np.ndarray,
     pool: _Pool, report: ProgressCallback, chosen: dict[int, tuple[float, str]] | None = None,
-    give_up: float = math.inf,
+    give_up: float = math.inf, detours: Detours | None = None,
 ) -> Plan:
     """One f-TOP plan with link k flown at ``speeds[k]`` m/s (slowed per link where needed).
 
@@ -700,6 +713,8 @@ def _plan_at_speeds(
     while True:
         regions = _regions(problem, geometry, speeds)
         travel = float(np.sum(geometry.link_length / speeds))
+        if detours is not None:
+            travel = detours.travel(speeds)
         most = _max_observations(regions, rate)
         t0 = time.perf_counter()
         report("observations", 0.0)
@@ -752,11 +767,15 @@ def _plan_at_speeds(
 
     solutions, samples, snap = _snap_loop(solver, regions, solutions, travel, rate)
     period = samples / rate
-    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speeds)
+    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speeds,
+                                   detours)
+    discs = (geometry.centres, geometry.radii)
+    if detours is not None:  # observation discs, not the free discs flown in
+        discs = (problem.centres_xy[order], problem.radii[order])
 
     t0 = time.perf_counter()
     report("bound", 0.0)
-    intervals = region_intervals(trajectory, geometry.centres, geometry.radii,
+    intervals = region_intervals(trajectory, *discs,
                                  progress=lambda f: report("bound", 0.5 * f))
     peaks_visit, observed_visit = worst_phase_bound(
         intervals, w, v, rate, samples, progress=lambda f: report("bound", 0.5 + 0.5 * f))
@@ -879,10 +898,15 @@ def plan(
             report("tour", fraction)
 
         tour_progress(0.0)
-        order = visit_order(problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
-                            map_parts=_tour_parts_in(pool, len(problem.pois),
-                                                     lambda: report("tour", tour_done[0])))
-        geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+        detours: Detours | None = None
+        if problem.zones is None:
+            order = visit_order(problem.centres_xy, seed=options.tour_seed,
+                                progress=tour_progress,
+                                map_parts=_tour_parts_in(pool, len(problem.pois),
+                                                         lambda: report("tour", tour_done[0])))
+            geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+        else:
+            geometry, detours, free_discs = _zoned_tour(problem, options)
         report("tour", 1.0)
         tour_time = time.perf_counter() - started
         best: Plan | None = None
@@ -894,7 +918,7 @@ def plan(
                 give_up = _GIVE_UP * float(best.stats["unstretched_loop_time"])
             try:
                 candidate = _plan_at_speeds(problem, options, geometry, speeds, pool, report,
-                                            chosen, give_up)
+                                            chosen, give_up, detours)
             except _GiveUp as gave_up:
                 tried.append({"candidate": label, "cruise_speed": float(speeds.max()),
                               "abandoned_at_loop_time": float(gave_up.args[0])})
@@ -923,6 +947,83 @@ def plan(
         sorties = plan_sorties(problem, best.trajectory, best.peak_variance, limits)
         report("sorties", 1.0)
     stats = dict(best.stats)
+    if detours is not None:
+        report("zones", 0.0)
+        stats["zones"] = _zone_report(problem, options, best, detours, free_discs)
+        report("zones", 1.0)
     stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
                  cruise_candidates=tried)
     return replace(best, stats=stats, sorties=sorties)
+
+
+# ----------------------------------------------------------------------------------------------
+# Zones: the tour around them and the check of what was planned
+# ----------------------------------------------------------------------------------------------
+
+
+def _zoned_tour(problem: Problem, options: PlanOptions
+                ) -> tuple[TourGeometry, Detours, list[FreeDisc]]:
+    """Free discs, shortest free paths between them, their tour and its links (zones)."""
+    assert problem.zones is not None
+    space = FreeSpace(problem.zones)
+    free_discs = [space.free_disc(c, r) for c, r in zip(problem.centres_xy, problem.radii,
+                                                         strict=True)]
+    centres = np.array([d.centre for d in free_discs])
+    radii = np.array([d.radius for d in free_discs])
+    length, paths = space.paths(centres)
+    if not np.all(np.isfinite(length)):
+        a, b = (int(x[0]) for x in np.nonzero(~np.isfinite(length)))
+        raise PlanningError(f"no free path from POI {problem.pois[a].id!r} to "
+                            f"{problem.pois[b].id!r} inside the fence and around the keep-out "
+                            f"zones (clearance_m {problem.zones.clearance_m:g} m)")
+    start = visit_order(centres, seed=options.tour_seed)
+    order = visit_order_matrix(length, seed=options.tour_seed, start=start)
+    geometry = path_tour_geometry(centres, radii, order, paths)
+    limits = Limits(problem.vehicle.v_max, problem.vehicle.a_max, problem.vehicle.j_max)
+    return geometry, Detours(geometry, space, limits, options.knot_spacing), free_discs
+
+
+def _zone_report(problem: Problem, options: PlanOptions, best: Plan, detours: Detours,
+                 free_discs: list[FreeDisc]) -> dict:
+    """Dense check of the planned loop against the zones as given, and what they cost.
+
+    Every ``clearance / (50 v_max)`` s of the loop (at most clearance / 50 m apart) the
+    position's distance to every zone boundary (exact shapes, no inflation) must be at least
+    ``clearance_m``; the smallest is reported (within clearance / 100 of the true minimum).
+    Raises PlanningError otherwise (it would be a bug: every piece is certified by its cell).
+    """
+    zones = problem.zones
+    assert zones is not None
+    clearance = zones.clearance_m
+    step = clearance / (50.0 * problem.vehicle.v_max)
+    times = np.arange(0.0, best.loop_time, step)
+    smallest, nearest = math.inf, ""
+    for chunk in np.array_split(times, max(1, times.size // 20000)):
+        xy = best.trajectory.sample(chunk).position[:, :2]
+        distance, names = zone_distance(xy, zones)
+        if distance.size:
+            k = int(np.argmin(distance.min(axis=0)))
+            if float(distance[:, k].min()) < smallest:
+                smallest, nearest = float(distance[:, k].min()), names[k]
+    if smallest < clearance * (1.0 - 1e-6):
+        raise PlanningError(f"the planned loop comes {smallest:.3f} m from {nearest}, closer "
+                            f"than clearance_m {clearance:g} m (a planner fault)")
+    report = {
+        "clearance_m": clearance,
+        "clearance_min_m": smallest,
+        "nearest_zone": nearest,
+        "check_step_s": step,
+        "detour_links": len(detours.bent),
+        "corridor_socp_count": detours.solves,
+        "corridor_socp_time_s": detours.solve_time_s,
+        "shrunk_discs": [{"poi": p.id, "radius": p.radius, "free_radius": d.radius,
+                          "limited_by": d.limited_by}
+                         for p, d in zip(problem.pois, free_discs, strict=True)
+                         if d.limited_by],
+        "loop_time_s": best.loop_time,
+    }
+    if options.compare_without_zones:
+        free = plan(replace(problem, zones=None), options)
+        report["loop_time_without_zones_s"] = free.loop_time
+        report["max_variance_without_zones"] = free.max_variance
+    return report

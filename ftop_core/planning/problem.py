@@ -18,6 +18,15 @@ battery, s), ``vehicle.reserve`` (fraction of it kept for the unexpected, defaul
 top-level ``base: {position: [x, y, z], turnaround_s: 120}`` (the pad, and the time from arriving
 above it to leaving it again: descent, landing, battery swap or charge, take-off, climb).
 
+Zones (optional, :mod:`ftop_core.planning.zones`): ``fence: {polygon: [[x, y], ...],
+altitude_min: .., altitude_max: ..}`` (the area to stay inside; altitudes optional),
+``keep_out: [{id: .., polygon: [[x, y], ...]} | {id: .., center: [x, y], radius: ..}, ...]``
+(places never to cross) and ``clearance_m`` (distance kept from every boundary, default
+:data:`.zones.DEFAULT_CLEARANCE_M`). Polygons must be simple (no edge crosses another); a POI
+disc wholly outside the fence or wholly inside a keep-out is refused (naming it and by how
+much), and so is one of which no free disc of 0.1 m is left at the clearance; a disc partly
+covered is planned in its largest free disc (:meth:`.free_space.FreeSpace.free_disc`).
+
 Loading validates everything before returning; on any error a :class:`ProblemError` names the
 field (and the POI) and nothing is returned half-loaded. Files are read by
 :func:`ftop_core.yamlio.read_yaml_file` (bounded size, depth, alias expansion and time; YAML 1.2
@@ -40,7 +49,9 @@ import yaml
 
 from ..fileio import write_text_atomic
 from ..yamlio import YamlLimits, read_yaml_file, reads_back_as_string, short_repr
+from . import geometry2d as g2
 from .spatial import ball_pairs
+from .zones import DEFAULT_CLEARANCE_M, Fence, KeepOut, Zones
 
 __all__ = [
     "DEFAULT_RESERVE",
@@ -60,7 +71,9 @@ __all__ = [
 ]
 
 TOP_KEYS = ("sampling", "vehicle", "pois")
-OPTIONAL_TOP_KEYS = ("base",)
+OPTIONAL_TOP_KEYS = ("base", "fence", "keep_out", "clearance_m")
+FENCE_KEYS = ("polygon", "altitude_min", "altitude_max")
+KEEP_OUT_KEYS = ("id", "polygon", "center", "radius")
 SAMPLING_KEYS = ("rate_hz",)
 VEHICLE_KEYS = ("v_max", "a_max", "altitude", "j_max", "endurance_s", "reserve")
 BASE_KEYS = ("position", "turnaround_s")
@@ -122,6 +135,12 @@ RANGES: dict[str, Range] = {
                      "a tenth of the battery for flying"),
     "turnaround_s": Range(0.0, 1e5, "s", "landing, a battery swap or a charge and take-off "
                           "take seconds to hours"),
+    "clearance_m": Range(0.01, 1e3, "m", "the distance kept from every zone boundary: 0 would "
+                         "let the vehicle graze it, beyond 1 km no site is left"),
+    "zone_vertices": Range(3, 200, "vertices", "the visibility graph grows with the square of "
+                           "the vertices: simplify the outline"),
+    "keep_out_count": Range(0, 200, "zones", "the visibility graph grows with the square of "
+                            "the vertices: merge nearby zones"),
 }
 
 
@@ -188,12 +207,14 @@ class Problem:
     """POIs, vehicle limits and sampling rate f_s (Hz) of one monitoring mission.
 
     ``endurance``: sorties of one battery each from a base (None: one continuous loop).
+    ``zones``: geofence and keep-out zones (None: the whole plane is free).
     """
 
     pois: tuple[Poi, ...]
     vehicle: Vehicle
     sampling_rate: float
     endurance: Endurance | None = None
+    zones: Zones | None = None
 
     @property
     def ids(self) -> list[str]:
@@ -333,6 +354,8 @@ def check_problem(problem: Problem) -> None:
         _in_range(v * rate / w, "noise_ratio",
                   f"{where}: measurement_noise * rate_hz / process_noise")
     _check_overlaps(problem.pois)
+    if problem.zones is not None:
+        _check_zones(problem)
 
 
 def _check_endurance(endurance: Endurance) -> None:
@@ -347,6 +370,216 @@ def _check_endurance(endurance: Endurance) -> None:
                   "horizontal_position" if k < 2 else "vertical_position", where)
     _in_range(_finite(endurance.turnaround_s, "base.turnaround_s"), "turnaround_s",
               "base.turnaround_s")
+
+
+# ----------------------------------------------------------------------------- zones
+
+
+def _check_polygon(polygon: Sequence[Sequence[float]], where: str) -> np.ndarray:
+    """Vertex count, coordinates in range, simple (no two edges meet), non-zero area."""
+    count = len(polygon)
+    _in_range(count, "zone_vertices", where)
+    for k, vertex in enumerate(polygon):
+        if len(vertex) != 2:
+            raise ProblemError(f"{where}[{k}]: expected [x, y] in metres")
+        for axis, value in enumerate(vertex):
+            name = f"{where}[{k}][{axis}]"
+            _in_range(_finite(value, name), "horizontal_position", name)
+    points = np.array(polygon, dtype=float)
+    crossing = g2.first_self_intersection(points)
+    if crossing is not None:
+        i, j, point = crossing
+        raise ProblemError(
+            f"{where}: not a simple polygon: edge {i} ({i} -> {(i + 1) % count}) and edge {j} "
+            f"({j} -> {(j + 1) % count}) meet at ({point[0]:.3f}, {point[1]:.3f}) m")
+    if abs(g2.signed_area(points)) <= 1e-12 * max(1.0, float(np.max(np.abs(points)))) ** 2:
+        raise ProblemError(f"{where}: the polygon has no area")
+    return points
+
+
+def _check_zones(problem: Problem) -> None:
+    """Zones: values in range, simple polygons, POI discs that keep something free."""
+    from .free_space import FreeSpace
+
+    zones = problem.zones
+    assert zones is not None
+    _in_range(_finite(zones.clearance_m, "clearance_m"), "clearance_m", "clearance_m")
+    if problem.endurance is not None:
+        raise ProblemError("base: sorties with fence or keep_out zones are not planned yet (the "
+                           "flights to and from the base would ignore the zones)")
+    fence_points = None
+    if zones.fence is not None:
+        fence_points = _check_polygon(zones.fence.polygon, "fence.polygon")
+        low, high = zones.fence.altitude_min, zones.fence.altitude_max
+        for name, value in (("altitude_min", low), ("altitude_max", high)):
+            if value is not None:
+                _in_range(_finite(value, f"fence.{name}"), "altitude", f"fence.{name}")
+        if low is not None and high is not None and not low < high:
+            raise ProblemError(f"fence: altitude_min {low:g} m must be below altitude_max "
+                               f"{high:g} m")
+        altitude = problem.vehicle.altitude
+        if low is not None and altitude < low:
+            raise ProblemError(f"vehicle.altitude: {altitude:g} m is below fence.altitude_min "
+                               f"{low:g} m by {low - altitude:.3f} m")
+        if high is not None and altitude > high:
+            raise ProblemError(f"vehicle.altitude: {altitude:g} m is above fence.altitude_max "
+                               f"{high:g} m by {altitude - high:.3f} m")
+    _in_range(len(zones.keep_out), "keep_out_count", "keep_out")
+    shapes: list[tuple[str, np.ndarray | None, tuple[float, float] | None, float]] = []
+    seen: dict[str, int] = {}
+    for k, zone in enumerate(zones.keep_out):
+        if not isinstance(zone.id, str) or zone.id == "":
+            raise ProblemError(f"keep_out[{k}].id: expected a non-empty string, got "
+                               f"{short_repr(zone.id)}")
+        where = f"keep_out[{k}] (id {short_repr(zone.id)})"
+        if zone.id in seen:
+            raise ProblemError(f"keep_out[{k}]: duplicate id {short_repr(zone.id)} (also "
+                               f"keep_out[{seen[zone.id]}])")
+        seen[zone.id] = k
+        if (zone.polygon is None) == (zone.center is None):
+            raise ProblemError(f"{where}: give either polygon or center and radius")
+        if zone.polygon is not None:
+            if zone.radius is not None:
+                raise ProblemError(f"{where}.radius: only with center (a circle zone)")
+            shapes.append((zone.id, _check_polygon(zone.polygon, f"{where}.polygon"), None, 0.0))
+        else:
+            assert zone.center is not None
+            if len(zone.center) != 2:
+                raise ProblemError(f"{where}.center: expected [x, y] in metres")
+            for axis, value in enumerate(zone.center):
+                name = f"{where}.center[{axis}]"
+                _in_range(_finite(value, name), "horizontal_position", name)
+            if zone.radius is None:
+                raise ProblemError(f"{where}: missing key 'radius' (a circle zone)")
+            _in_range(_finite(zone.radius, f"{where}.radius"), "radius", f"{where}.radius")
+            shapes.append((zone.id, None, zone.center, float(zone.radius)))
+    space: FreeSpace | None = None
+    for index, poi in enumerate(problem.pois):
+        where = f"pois[{index}] (id {short_repr(poi.id)})"
+        centre = np.array(poi.position[:2], dtype=float)
+        r = poi.radius
+        if fence_points is not None and not g2.point_in_polygon(centre[None], fence_points)[0]:
+            gap = float(g2.distance_to_segments(centre[None], *g2.polygon_edges(fence_points))[0])
+            if gap >= r:
+                raise ProblemError(f"{where}: the observation disc lies wholly outside the "
+                                   f"fence: its nearest point is {gap - r:.3f} m outside")
+        for k, (zone_id, polygon, circle_centre, circle_radius) in enumerate(shapes):
+            if polygon is not None:
+                inside = bool(g2.point_in_polygon(centre[None], polygon)[0])
+                depth = float(g2.distance_to_segments(centre[None],
+                                                      *g2.polygon_edges(polygon))[0])
+            else:
+                assert circle_centre is not None
+                depth = circle_radius - float(np.hypot(*(centre - np.array(circle_centre))))
+                inside = depth > 0
+            if inside and depth >= r:
+                raise ProblemError(
+                    f"{where}: the observation disc lies wholly inside keep_out[{k}] (id "
+                    f"{short_repr(zone_id)}): its edge is {depth - r:.3f} m inside the zone")
+        if space is None:
+            space = FreeSpace(zones)
+        free = space.free_disc(centre, r)
+        smallest = RANGES["radius"].low
+        if free.radius < smallest:
+            raise ProblemError(
+                f"{where}: at clearance_m = {zones.clearance_m:g} m from the zones no disc of "
+                f"{smallest:g} m is left of the observation disc (largest free disc "
+                f"{free.radius:.3f} m, limited by {free.limited_by})")
+
+
+def _xy_list(value: Any, where: str, minimum: int = 0) -> tuple[tuple[float, float], ...]:
+    if not isinstance(value, Sequence) or isinstance(value, (str, bytes)):
+        raise ProblemError(f"{where}: expected a list of [x, y] vertices, got {_kind(value)}")
+    limit = int(RANGES["zone_vertices"].high)
+    if len(value) > limit or len(value) < minimum:
+        raise ProblemError(f"{where}: {len(value)} vertices is outside the accepted range "
+                           f"{RANGES['zone_vertices'].describe()} "
+                           f"({RANGES['zone_vertices'].why})")
+    out = []
+    for k, vertex in enumerate(value):
+        if (not isinstance(vertex, Sequence) or isinstance(vertex, (str, bytes))
+                or len(vertex) != 2):
+            raise ProblemError(f"{where}[{k}]: expected [x, y] in metres, got "
+                               f"{short_repr(vertex)}")
+        out.append((_number(vertex[0], f"{where}[{k}][0]"),
+                    _number(vertex[1], f"{where}[{k}][1]")))
+    return tuple(out)
+
+
+def _zones(root: Mapping[str, Any]) -> Zones | None:
+    """The zones of a problem file (None without fence and keep_out)."""
+    if "fence" not in root and "keep_out" not in root:
+        if "clearance_m" in root:
+            raise ProblemError("clearance_m: only with fence or keep_out zones")
+        return None
+    fence = None
+    if "fence" in root:
+        raw = _mapping(root["fence"], "fence")
+        _check_keys(raw, FENCE_KEYS, "fence")
+        if "polygon" not in raw:
+            raise ProblemError("fence: missing key 'polygon'")
+        altitudes = {name: (None if raw.get(name) is None
+                            else _number(raw[name], f"fence.{name}"))
+                     for name in ("altitude_min", "altitude_max")}
+        fence = Fence(_xy_list(raw["polygon"], "fence.polygon", 3), **altitudes)
+    keep_raw = root.get("keep_out", [])
+    if not isinstance(keep_raw, Sequence) or isinstance(keep_raw, (str, bytes)):
+        raise ProblemError(f"keep_out: expected a list of zones, got {_kind(keep_raw)}")
+    if len(keep_raw) > RANGES["keep_out_count"].high:
+        raise ProblemError(f"keep_out: {len(keep_raw)} zones is outside the accepted range "
+                           f"{RANGES['keep_out_count'].describe()} "
+                           f"({RANGES['keep_out_count'].why})")
+    zones = []
+    for k, item in enumerate(keep_raw):
+        where = f"keep_out[{k}]"
+        entry = _mapping(item, where)
+        raw_id = entry.get("id")
+        if isinstance(raw_id, (str, int)) and not isinstance(raw_id, bool):
+            where = f"keep_out[{k}] (id {short_repr(str(raw_id))})"
+        _check_keys(entry, KEEP_OUT_KEYS, where)
+        if "id" not in entry:
+            raise ProblemError(f"{where}: missing key 'id'")
+        if isinstance(raw_id, bool) or not isinstance(raw_id, (str, int)) or str(raw_id) == "":
+            raise ProblemError(f"{where}.id: expected a non-empty string, got {_kind(raw_id)}")
+        if ("polygon" in entry) == ("center" in entry):
+            raise ProblemError(f"{where}: give either polygon: [[x, y], ...] or center: [x, y] "
+                               f"and radius")
+        if "polygon" in entry:
+            if "radius" in entry:
+                raise ProblemError(f"{where}.radius: only with center (a circle zone)")
+            zones.append(KeepOut(str(raw_id), polygon=_xy_list(entry["polygon"],
+                                                                 f"{where}.polygon", 3)))
+            continue
+        if "radius" not in entry:
+            raise ProblemError(f"{where}: missing key 'radius' (a circle zone)")
+        center = entry["center"]
+        if (not isinstance(center, Sequence) or isinstance(center, (str, bytes))
+                or len(center) != 2):
+            raise ProblemError(f"{where}.center: expected [x, y] in metres, got "
+                               f"{short_repr(center)}")
+        zones.append(KeepOut(str(raw_id), center=(_number(center[0], f"{where}.center[0]"),
+                                                  _number(center[1], f"{where}.center[1]")),
+                             radius=_number(entry["radius"], f"{where}.radius", positive=True)))
+    clearance = (DEFAULT_CLEARANCE_M if "clearance_m" not in root
+                 else _number(root["clearance_m"], "clearance_m", positive=True))
+    return Zones(fence=fence, keep_out=tuple(zones), clearance_m=clearance)
+
+
+def _zones_to_dict(zones: Zones) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if zones.fence is not None:
+        fence: dict[str, Any] = {"polygon": [list(v) for v in zones.fence.polygon]}
+        for name in ("altitude_min", "altitude_max"):
+            if getattr(zones.fence, name) is not None:
+                fence[name] = getattr(zones.fence, name)
+        out["fence"] = fence
+    if zones.keep_out:
+        out["keep_out"] = [
+            {"id": z.id, "polygon": [list(v) for v in z.polygon]} if z.polygon is not None
+            else {"id": z.id, "center": list(z.center or ()), "radius": z.radius}
+            for z in zones.keep_out]
+    out["clearance_m"] = zones.clearance_m
+    return out
 
 
 def _endurance(vehicle: Mapping[str, Any], base_raw: Any) -> Endurance | None:
@@ -499,7 +732,8 @@ def problem_from_dict(data: Any) -> Problem:
                            f"{RANGES['poi_count'].describe()} ({RANGES['poi_count'].why})")
     pois = tuple(_poi(raw, index) for index, raw in enumerate(pois_raw))
     endurance = _endurance(vehicle_raw, root.get("base"))
-    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate, endurance=endurance)
+    problem = Problem(pois=pois, vehicle=vehicle, sampling_rate=rate, endurance=endurance,
+                      zones=_zones(root))
     check_problem(problem)
     return problem
 
@@ -519,6 +753,8 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
         vehicle["reserve"] = problem.endurance.reserve
         extra["base"] = {"position": list(problem.endurance.base),
                          "turnaround_s": problem.endurance.turnaround_s}
+    if problem.zones is not None:
+        extra.update(_zones_to_dict(problem.zones))
     return {
         "sampling": {"rate_hz": problem.sampling_rate},
         "vehicle": vehicle,
@@ -564,13 +800,21 @@ def dump_problem_yaml(problem: Problem, header: str | None = None) -> str:
     lines.append(f"vehicle: {_flow(data['vehicle'])}")
     if "base" in data:
         lines.append(f"base: {_flow(data['base'])}")
+    if "fence" in data:
+        lines.append(f"fence: {_flow(data['fence'])}")
+    if "keep_out" in data:
+        lines.append("keep_out:")
+        lines.extend(f"  - {_flow(zone)}" for zone in data["keep_out"])
+    if "clearance_m" in data:
+        lines.append(f"clearance_m: {_flow({'v': data['clearance_m']})[4:-1]}")
     lines.append("pois:")
     lines.extend(f"  - {_flow(poi)}" for poi in data["pois"])
     return "\n".join(lines) + "\n"
 
 
 # "pois[3] (id 'p3').position[1]: ..." -> ("pois", 3, "position", 1): where a message points
-_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|base|pois)(?:\[(?P<index>\d+)\])?"
+_WHERE = re.compile(r"(?P<section>problem|sampling|vehicle|base|pois|fence|keep_out|"
+                    r"clearance_m)(?:\[(?P<index>\d+)\])?"
                     r"(?: \(id .*?\))?(?P<rest>(?:\.\w+(?:\[\d+\])?)*): ")
 _UNKNOWN_KEY = re.compile(r"unknown key '((?:[^'\\]|\\.)*)'")
 

@@ -41,6 +41,8 @@ __all__ = [
     "TourGeometry",
     "exact_tour",
     "link_times",
+    "path_tour_geometry",
+    "visit_order_matrix",
     "tour_geometry",
     "tour_length",
     "visit_order",
@@ -134,7 +136,12 @@ def exact_tour(centres_xy: np.ndarray) -> tuple[np.ndarray, float]:
     if n <= 3:
         order = np.arange(n, dtype=np.intp)
         return order, tour_length(pts, order)
-    dist = _distance_matrix(pts)
+    return _held_karp(_distance_matrix(pts))
+
+
+def _held_karp(dist: np.ndarray) -> tuple[np.ndarray, float]:
+    """Held-Karp over a symmetric (n, n) distance matrix, n >= 4: (canonical order, length)."""
+    n = dist.shape[0]
     m = n - 1  # node k (1..n-1) is bit k-1; the tour starts and ends at node 0
     size = 1 << m
     cost = np.full((size, m), np.inf)
@@ -805,6 +812,9 @@ class TourGeometry:
     link_length: np.ndarray
     turn_angle: np.ndarray
     turn_angle_signed: np.ndarray
+    #: Zones only: link k's free polyline from exit[k] to entry[k + 1] ((m, 2), m) when it
+    #: bends around a zone, None when it is straight; empty without zones.
+    links: tuple[np.ndarray | None, ...] = ()
 
     @property
     def n(self) -> int:
@@ -888,3 +898,138 @@ def link_times(geometry: TourGeometry, v_max: float) -> np.ndarray:
     if not (v_max > 0.0 and math.isfinite(v_max)):
         raise ValueError(f"v_max must be a positive finite speed, got {v_max}")
     return np.asarray(geometry.link_length, dtype=float) / float(v_max)
+
+
+# ----------------------------------------------------------------------------------------------
+# Tours over a distance matrix (shortest paths around zones)
+# ----------------------------------------------------------------------------------------------
+
+
+def _matrix_tour_length(dist: list[list[float]], tour: list[int]) -> float:
+    return float(sum(dist[a][b] for a, b in zip(tour, tour[1:] + tour[:1], strict=True)))
+
+
+def _matrix_local_search(dist: list[list[float]], tour: list[int], eps: float) -> list[int]:
+    """2-opt and Or-opt (segments of 1-3) to a local optimum, first improvement, O(n^2) a pass."""
+    n = len(tour)
+    d = dist
+    improved = True
+    while improved:
+        improved = False
+        for i in range(n - 1):
+            for j in range(i + 2, n if i > 0 else n - 1):
+                a, b, c, e = tour[i], tour[i + 1], tour[j], tour[(j + 1) % n]
+                if d[a][c] + d[b][e] < d[a][b] + d[c][e] - eps:
+                    tour[i + 1:j + 1] = tour[i + 1:j + 1][::-1]
+                    improved = True
+        for length in (1, 2, 3):
+            for i in range(n):
+                if n < length + 3:
+                    break
+                seg = [tour[(i + k) % n] for k in range(length)]
+                prev, nxt = tour[i - 1], tour[(i + length) % n]
+                gain = d[prev][seg[0]] + d[seg[-1]][nxt] - d[prev][nxt]
+                rest = [v for v in tour if v not in seg]
+                for k in range(len(rest)):
+                    u, w = rest[k], rest[(k + 1) % len(rest)]
+                    for piece in (seg, seg[::-1]):
+                        cost = d[u][piece[0]] + d[piece[-1]][w] - d[u][w]
+                        if cost < gain - eps:
+                            tour[:] = rest[:k + 1] + piece + rest[k + 1:]
+                            improved = True
+                            break
+                    else:
+                        continue
+                    break
+    return tour
+
+
+def visit_order_matrix(distance: np.ndarray, seed: int = 0, kicks: int | None = None,
+                       start: np.ndarray | None = None) -> np.ndarray:
+    """A short closed tour for a symmetric (N, N) distance matrix (m), e.g. around zones.
+
+    Up to ``EXACT_MAX_N`` POIs the exact Held-Karp tour; above, from ``start`` (e.g. the
+    Euclidean tour of :func:`visit_order`, which zones only bend) or nearest neighbour, 2-opt
+    and Or-opt, iterated with double-bridge kicks (``kicks``, default 20 up to 50 POIs, none above:
+    each is a full local search in plain Python; the best tour is kept). Deterministic for a
+    given ``seed``. Returns a permutation starting at 0 oriented as :func:`visit_order`.
+    """
+    dist = np.asarray(distance, dtype=float)
+    n = dist.shape[0]
+    if dist.shape != (n, n) or n == 0:
+        raise ValueError(f"distance must be a square matrix, got {dist.shape}")
+    if not np.all(np.isfinite(dist)):
+        raise ValueError("distance must be finite (every pair connected)")
+    if n <= 3:
+        return np.arange(n, dtype=np.intp)
+    if n <= EXACT_MAX_N:
+        return _held_karp(dist)[0]
+    eps = 1e-10 * max(1.0, float(dist.max()))
+    if start is not None:
+        tour = [int(v) for v in _check_order(start, n)]
+    else:
+        tour = [0]
+        left = set(range(1, n))
+        while left:
+            here = tour[-1]
+            nxt = min(left, key=lambda v: (dist[here, v], v))
+            tour.append(nxt)
+            left.remove(nxt)
+    dist = dist.tolist()  # type: ignore[assignment]  # lists: faster element access
+    tour = _matrix_local_search(dist, tour, eps)
+    best, best_length = tour[:], _matrix_tour_length(dist, tour)
+    rng = np.random.default_rng(seed)
+    for _ in range((20 if n <= 50 else 0) if kicks is None else kicks):
+        cut = np.sort(rng.choice(np.arange(1, n), size=3, replace=False))
+        p1, p2, p3 = (int(c) for c in cut)
+        trial = best[:p1] + best[p2:p3] + best[p1:p2] + best[p3:]
+        trial = _matrix_local_search(dist, trial, eps)
+        length = _matrix_tour_length(dist, trial)
+        if length < best_length - eps:
+            best, best_length = trial, length
+    return _canonical(best)
+
+
+def path_tour_geometry(centres_xy: np.ndarray, radii: np.ndarray, order: np.ndarray,
+                       paths: list[list[np.ndarray | None]]) -> TourGeometry:
+    """:func:`tour_geometry` with links along free paths (zones) instead of straight lines.
+
+    ``paths[i][j]``: the free polyline ((m, 2), m) from centre i to centre j (problem order).
+    Region k is left along the first edge of its path to the next region, at distance
+    ``radii[k]`` from its centre (the first edge is at least that long: the disc is free and
+    its path's vertices lie on obstacles), and entered along the last edge of the path from
+    the previous region. ``links[k]`` is the polyline between, or None when it is straight.
+    """
+    pts = _as_xy(centres_xy)
+    n = pts.shape[0]
+    seq = _check_order(order, n)
+    rad = np.broadcast_to(np.asarray(radii, dtype=float), (n,)).copy()
+    c, r = pts[seq], rad[seq]
+    exit_pts, entry_pts = np.empty((n, 2)), np.empty((n, 2))
+    u_out, u_in = np.empty((n, 2)), np.empty((n, 2))
+    link = np.empty(n)
+    links: list[np.ndarray | None] = []
+    for k in range(n):
+        a, b = int(seq[k]), int(seq[(k + 1) % n])
+        line = paths[a][b]
+        if line is None:
+            raise ValueError(f"no free path between regions {a} and {b}")
+        first = line[1] - line[0]
+        last = line[-1] - line[-2]
+        first /= np.linalg.norm(first)
+        last /= np.linalg.norm(last)
+        start = c[k] + r[k] * first
+        end = c[(k + 1) % n] - r[(k + 1) % n] * last
+        exit_pts[k], entry_pts[(k + 1) % n] = start, end
+        u_out[k], u_in[(k + 1) % n] = first, last
+        total = float(np.sum(np.linalg.norm(np.diff(line, axis=0), axis=1)))
+        link[k] = max(0.0, total - r[k] - r[(k + 1) % n])
+        links.append(None if line.shape[0] == 2 else
+                     np.concatenate([start[None], line[1:-1], end[None]]))
+    cross = u_in[:, 0] * u_out[:, 1] - u_in[:, 1] * u_out[:, 0]
+    signed = np.arctan2(cross, np.sum(u_in * u_out, axis=1))
+    signed = np.where(signed <= -math.pi, math.pi, signed)
+    return TourGeometry(order=seq, centres=c, radii=r, entry=entry_pts, exit=exit_pts,
+                        entry_direction=u_in, exit_direction=u_out, link_length=link,
+                        turn_angle=np.abs(signed), turn_angle_signed=signed,
+                        links=tuple(links))
