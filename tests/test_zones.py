@@ -241,12 +241,16 @@ def _star(draw_angles, draw_radii, centre=(0.0, 0.0)):
                             centre[1] + radii * np.sin(angles)])
 
 
+def _gaps_fine(angles):
+    """Circular gaps: none tiny (no coincident vertices), none of pi or more (simple star)."""
+    a = np.sort(np.asarray(angles))
+    gaps = np.diff(np.append(a, a[0] + 2 * math.pi))
+    return gaps.min() > 0.05 and gaps.max() < math.pi - 0.05
+
+
 star_polygons = st.integers(3, 12).flatmap(lambda n: st.tuples(
     st.lists(st.floats(0, 2 * math.pi, exclude_max=True), min_size=n, max_size=n,
-             unique=True).filter(lambda a: np.min(np.diff(np.sort(a + [a[0] + 2 * math.pi
-                                                                        ]))) > 0.05
-                                 and np.max(np.diff(np.sort(a + [min(a) + 2 * math.pi])))
-                                 < math.pi - 0.05),
+             unique=True).filter(_gaps_fine),
     st.lists(st.floats(1.0, 50.0), min_size=n, max_size=n)))
 
 
@@ -307,3 +311,55 @@ def test_visibility_paths_never_cross_a_zone(circles, points, clearance):
             dense = np.concatenate([a + t * (b - a) for a, b in zip(line[:-1], line[1:],
                                                                      strict=True)])
             assert _allowed_distance(dense, data).min() >= clearance * (1 - 1e-9)
+
+
+# ------------------------------------------------------------------ tour and cell certificates
+
+
+def test_tour_around_zones_is_the_brute_force_shortest():
+    import itertools
+
+    from ftop_core.planning.plan import _zoned_tour
+    from ftop_core.planning.tour import visit_order_matrix
+
+    problem = problem_from_dict(copy.deepcopy(WALL))
+    space = FreeSpace(problem.zones)
+    length, _ = space.paths(problem.centres_xy)  # every disc of WALL is wholly free
+    n = len(problem.pois)
+    best = min(sum(length[a, b] for a, b in zip((0, *rest), (*rest, 0), strict=True))
+               for rest in itertools.permutations(range(1, n)))
+    order = visit_order_matrix(length)
+    found = sum(length[order[k], order[(k + 1) % n]] for k in range(n))
+    assert found == pytest.approx(best, rel=1e-12)
+    geometry, _, _ = _zoned_tour(problem, PlanOptions())
+    assert list(geometry.order) == list(order)
+    # paths in the matrix walk around the wall: the clusters are joined by two of them
+    straight = np.linalg.norm(problem.centres_xy[0] - problem.centres_xy[3])
+    assert length[0, 3] > straight + 1.0
+
+
+@pytest.mark.parametrize("layout", [WALL, U_FENCE, CIRCLE], ids=["wall", "u_fence", "circle"])
+def test_bent_links_are_certified_by_their_convex_cells(layout):
+    from ftop_core.planning.bspline import BEZIER_MATRIX
+    from ftop_core.planning.corridor_spline import _allocation
+    from ftop_core.planning.plan import _zoned_tour
+
+    problem = problem_from_dict(copy.deepcopy(layout))
+    clearance = problem.zones.clearance_m
+    geometry, detours, _ = _zoned_tour(problem, PlanOptions())
+    rng = np.random.default_rng(0)
+    assert detours.bent
+    for k in detours.bent:
+        spline = detours.spline(k, problem.vehicle.v_max)
+        cells = detours.cells[k]
+        owner = _allocation(geometry.links[k], spline.control_points.shape[0] - 3)
+        for j, e in enumerate(owner):  # every Bezier point of interval j in its cell
+            bezier = BEZIER_MATRIX @ spline.control_points[j:j + 4]
+            assert cells[e].slack(bezier).min() >= -1e-6
+        for cell in cells:  # and every cell clear of the zones (sampled in its box)
+            box = cell.offsets[:4]
+            points = np.column_stack([rng.uniform(-box[1], box[0], 20000),
+                                      rng.uniform(-box[3], box[2], 20000)])
+            inside = points[cell.slack(points) >= 0]
+            assert inside.shape[0] > 0
+            assert _allowed_distance(inside, layout).min() >= clearance * (1 - 1e-9)

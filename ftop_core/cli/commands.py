@@ -31,7 +31,7 @@ from .. import __version__
 from ..errors import PlanFormatError, PlanningError
 from ..evaluation.scenario import PAPER_VEHICLE, paper_scenario
 from ..fileio import OutputFiles, write_text_atomic
-from ..planning.planfile import Plan, save_plan
+from ..planning.planfile import Plan, save_plan, zone_summary
 from ..planning.problem import Problem, ProblemError, Vehicle, dump_problem_yaml, load_problem
 from ..planning.sorties import sortie_summary
 from ..planning.uncertainty import NonIntegerLoopError, loop_samples, steady_state_peak
@@ -191,6 +191,9 @@ def _plan_for(
         return plan(problem, options, progress=progress)
     from ..evaluation.baselines import plan_baseline
 
+    if problem.zones is not None:
+        raise CommandError(f"--method {method}: the baselines fly straight lines and ignore "
+                           f"fence and keep_out zones; use --method ftop")
     return plan_baseline(problem, method)
 
 
@@ -240,6 +243,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         )
         if result.sorties is not None:
             message += f"; {sortie_summary(result.sorties)}"
+        if "zones" in result.stats:
+            message += f"; {zone_summary(result.stats['zones'])}"
         if "planning_time_s" in result.stats:
             message += f", planned in {result.stats['planning_time_s']:.2f} s"
         if samples_path is not None:

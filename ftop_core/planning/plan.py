@@ -34,6 +34,21 @@ Link speeds (where this differs from the paper, which flies every link at v_max)
   1 % of v_max; the plan reports each such POI, the speed and why (``Plan.slowdowns``).
 
 The loop starts (t = 0) at the entry point of the first region of the visit order.
+
+Zones (a problem with ``fence`` / ``keep_out``, :mod:`ftop_core.planning.zones`; without them
+nothing here changes, bit for bit):
+
+- every region is flown in its largest free disc (:meth:`.free_space.FreeSpace.free_disc`: the
+  whole disc when no zone comes within ``clearance_m`` of it), so the region SOCP's own disc
+  constraint keeps it clear; the bound still counts the whole observation disc;
+- the tour is over the shortest free paths between those discs (visibility graph of the
+  inflated zones, :func:`.tour.visit_order_matrix`), and each link follows its path
+  (:func:`.tour.path_tour_geometry`): straight links as before, bent ones as B-splines whose
+  Bezier points are kept in a convex cell per path edge (:mod:`.detours`, :mod:`.corridor`,
+  :mod:`.corridor_spline`), at the link's speed at both ends;
+- the loop is then sampled densely against the zones as given (:func:`_zone_report`), and
+  ``stats["zones"]`` reports the smallest clearance and the loop time of the same problem
+  planned without zones.
 """
 
 from __future__ import annotations
@@ -87,7 +102,8 @@ from .trajectory import LineSegment, SplineSegment, Trajectory
 __all__ = ["PlanOptions", "ProgressCallback", "plan", "tour_regions", "turn_speeds"]
 
 #: ``progress(stage, fraction)``: called by :func:`plan` as it works, with the stage name
-#: ("tour", "observations", "regions", "stretch", "bound") and the fraction of that stage done,
+#: ("tour", "observations", "regions", "stretch", "bound"; "sorties" and "zones" when the
+#: problem has them) and the fraction of that stage done,
 #: in [0, 1] (a stage can run more than once, e.g. once per outer iteration). It is called at
 #: least every few tens of milliseconds of planning, also inside long stages and while worker
 #: processes search regions. It may raise (e.g. :class:`ftop_core.errors.PlanCancelled`) to stop
@@ -949,7 +965,7 @@ def plan(
     stats = dict(best.stats)
     if detours is not None:
         report("zones", 0.0)
-        stats["zones"] = _zone_report(problem, options, best, detours, free_discs)
+        stats["zones"] = _zone_report(problem, options, best, detours, free_discs, report)
         report("zones", 1.0)
     stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
                  cruise_candidates=tried)
@@ -984,7 +1000,7 @@ def _zoned_tour(problem: Problem, options: PlanOptions
 
 
 def _zone_report(problem: Problem, options: PlanOptions, best: Plan, detours: Detours,
-                 free_discs: list[FreeDisc]) -> dict:
+                 free_discs: list[FreeDisc], report: ProgressCallback) -> dict:
     """Dense check of the planned loop against the zones as given, and what they cost.
 
     Every ``clearance / (50 v_max)`` s of the loop (at most clearance / 50 m apart) the
@@ -1008,7 +1024,7 @@ def _zone_report(problem: Problem, options: PlanOptions, best: Plan, detours: De
     if smallest < clearance * (1.0 - 1e-6):
         raise PlanningError(f"the planned loop comes {smallest:.3f} m from {nearest}, closer "
                             f"than clearance_m {clearance:g} m (a planner fault)")
-    report = {
+    found = {
         "clearance_m": clearance,
         "clearance_min_m": smallest,
         "nearest_zone": nearest,
@@ -1022,8 +1038,9 @@ def _zone_report(problem: Problem, options: PlanOptions, best: Plan, detours: De
                          if d.limited_by],
         "loop_time_s": best.loop_time,
     }
-    if options.compare_without_zones:
-        free = plan(replace(problem, zones=None), options)
-        report["loop_time_without_zones_s"] = free.loop_time
-        report["max_variance_without_zones"] = free.max_variance
-    return report
+    if options.compare_without_zones:  # progress (and a cancel) as the stage "zones"
+        free = plan(replace(problem, zones=None), options,
+                    progress=lambda stage, fraction: report("zones", 0.5))
+        found["loop_time_without_zones_s"] = free.loop_time
+        found["max_variance_without_zones"] = free.max_variance
+    return found

@@ -14,6 +14,12 @@ the speed of the straight link from ``order[k]`` to ``order[k + 1]`` (cyclic); `
 names every POI whose region forced its links in and out below the speed the planner chose
 (a disc too small or a turn too sharp to fly at that speed), with the speed and why.
 
+With zones in the problem, ``stats.zones`` has ``clearance_m``, ``clearance_min_m`` (the
+smallest distance of the densely sampled loop to any zone boundary, and ``nearest_zone``),
+``detour_links`` (links bent around zones: bspline segments without a POI), ``shrunk_discs``
+(POIs flown in a smaller free disc), ``loop_time_s`` and ``loop_time_without_zones_s`` /
+``max_variance_without_zones`` (the same problem planned as if there were no zones).
+
 ``trajectory`` is :meth:`.trajectory.Trajectory.to_dict`; times are seconds from the
 loop start, positions metres ENU.
 
@@ -43,7 +49,7 @@ from .sorties import SortiePlan, sortie_plan_from_dict
 from .trajectory import Trajectory, TrajectoryFormatError
 
 __all__ = ["Plan", "PLAN_FORMAT_VERSION", "Slowdown", "plan_to_dict", "plan_from_dict",
-           "save_plan", "load_plan"]
+           "save_plan", "load_plan", "zone_summary"]
 
 PLAN_FORMAT_VERSION = 1
 
@@ -244,3 +250,14 @@ def load_plan(path: str | Path) -> Plan:
         return plan_from_dict(data)
     except PlanFormatError as error:
         raise PlanFormatError(f"{file}: {error}") from error
+
+
+def zone_summary(zones: dict) -> str:
+    """One line of ``stats["zones"]``: smallest clearance, links around zones, loop times."""
+    text = (f"zones: clearance {zones['clearance_min_m']:.3g} m (clearance_m "
+            f"{zones['clearance_m']:g}, nearest {zones['nearest_zone']}), "
+            f"{zones['detour_links']} links around them")
+    if "loop_time_without_zones_s" in zones:
+        text += (f", loop {zones['loop_time_s']:g} s ({zones['loop_time_without_zones_s']:g} s "
+                 f"without zones)")
+    return text

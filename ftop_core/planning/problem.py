@@ -61,6 +61,7 @@ __all__ = [
     "Vehicle",
     "Problem",
     "problem_from_dict",
+    "zones_from_dict",
     "check_problem",
     "RANGES",
     "Range",
@@ -563,6 +564,17 @@ def _zones(root: Mapping[str, Any]) -> Zones | None:
     clearance = (DEFAULT_CLEARANCE_M if "clearance_m" not in root
                  else _number(root["clearance_m"], "clearance_m", positive=True))
     return Zones(fence=fence, keep_out=tuple(zones), clearance_m=clearance)
+
+
+def zones_from_dict(data: Mapping[str, Any]) -> Zones | None:
+    """The zones of a mapping with the problem file's ``fence``, ``keep_out``, ``clearance_m``.
+
+    Checks the structure only (keys, types, numbers); the geometry (simple polygons, ranges,
+    POI discs left free) is checked with the POIs by :func:`check_problem`. None without fence
+    and keep_out.
+    """
+    _check_keys(data, ("fence", "keep_out", "clearance_m"), "zones")
+    return _zones(data)
 
 
 def _zones_to_dict(zones: Zones) -> dict[str, Any]:
