@@ -52,6 +52,9 @@ class Peer:
         self.custom_mode = 0
         self.base_mode = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED; | 0x80 when armed
         self.received: list[tuple[float, Any]] = []
+        #: functions of the pymavlink ``mav`` object, called once each from the peer's thread
+        #: (e.g. ``lambda mav: mav.sys_status_send(...)``) to send extra messages.
+        self.outbox: list[Callable[[Any], None]] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.connection = None
@@ -69,6 +72,11 @@ class Peer:
         self._thread.join(timeout=3)
         if self.connection is not None:
             self.connection.close()
+
+    def send(self, function: Callable[[Any], None]) -> None:
+        """Send a message from the peer's thread: ``function(mav)`` (thread-safe)."""
+        with self._lock:
+            self.outbox.append(function)
 
     def messages(self, kind: str) -> list[tuple[float, Any]]:
         with self._lock:
@@ -92,6 +100,10 @@ class Peer:
                 position = now
                 self.connection.mav.local_position_ned_send(
                     int(now * 1000) & 0xFFFFFFFF, *self.position, 0.1, 0.2, -0.3)
+            with self._lock:
+                outgoing, self.outbox = self.outbox, []
+            for send in outgoing:
+                send(self.connection.mav)
             try:
                 message = self.connection.recv_match(blocking=True, timeout=0.01)
             except OSError:

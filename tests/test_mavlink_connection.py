@@ -58,7 +58,7 @@ def test_link_comes_up_heartbeats_at_1_hz_and_asks_for_telemetry(udp):
         assert 0.8 < float(np.median(intervals)) < 1.2
         requested = {int(m.param1): m.param2 for _, m in peer.messages("COMMAND_LONG")
                      if m.command == MAV_CMD_SET_MESSAGE_INTERVAL}
-        assert set(requested) == {30, 32, 85, 245}
+        assert set(requested) == {1, 30, 32, 85, 147, 245}
         assert requested[32] == pytest.approx(1e6 / 25.0)
         telemetry = wait_for(lambda: (t := mavlink.telemetry()).position_ned is not None and t,
                              3.0, what="a position")

@@ -9,7 +9,7 @@ reads and writes it:
 - locks on the first flight controller it hears (HEARTBEAT with an autopilot other than
   MAV_AUTOPILOT_INVALID) and keeps its telemetry (:class:`Telemetry`: heartbeat fields,
   LOCAL_POSITION_NED, ATTITUDE, EXTENDED_SYS_STATE, the POSITION_TARGET_LOCAL_NED echo,
-  STATUSTEXT);
+  STATUSTEXT, the battery of SYS_STATUS and BATTERY_STATUS, :mod:`.battery`);
 - declares the link up on the vehicle's HEARTBEAT and lost when none came for
   ``link_timeout`` s; a TCP link that fails is reopened every ``reconnect_interval`` s; each
   time the link comes up it asks for the telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL);
@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from .battery import BatteryReading, battery_update
 from .link_guard import LinkGuard, LinkSecurity
 from .protocol import (
     MAV_AUTOPILOT_INVALID,
@@ -56,9 +57,11 @@ from .protocol import (
     MAV_TYPE_GCS,
     MAV_TYPE_ONBOARD_CONTROLLER,
     MAVLINK_MSG_ID_ATTITUDE,
+    MAVLINK_MSG_ID_BATTERY_STATUS,
     MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
     MAVLINK_MSG_ID_LOCAL_POSITION_NED,
     MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    MAVLINK_MSG_ID_SYS_STATUS,
     CommandLong,
     command_name,
     result_name,
@@ -81,6 +84,8 @@ DEFAULT_MESSAGE_RATES: Mapping[int, float] = {
     MAVLINK_MSG_ID_ATTITUDE: 25.0,
     MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
     MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
+    MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+    MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
 }
 
 _NETWORK_URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([A-Za-z0-9._-]+):(\d+)$")
@@ -187,6 +192,7 @@ class Telemetry:
     connection_error: str = ""
     setpoints_sent: int = 0
     security: LinkSecurity | None = None  # signing and ignored senders (link_guard)
+    battery: BatteryReading | None = None  # SYS_STATUS / BATTERY_STATUS (battery.py)
 
     @property
     def armed(self) -> bool:
@@ -633,6 +639,11 @@ class MavlinkLink:
         elif kind == "EXTENDED_SYS_STATE":
             with self._lock:
                 self._fields["landed_state"] = int(message.landed_state)
+        elif kind in ("SYS_STATUS", "BATTERY_STATUS"):
+            with self._lock:
+                battery = battery_update(self._fields.get("battery"), message, now)
+                if battery is not None:
+                    self._fields["battery"] = battery
         elif kind == "POSITION_TARGET_LOCAL_NED":
             target = PositionTarget(
                 int(message.time_boot_ms), int(message.coordinate_frame), int(message.type_mask),

@@ -11,7 +11,9 @@ vehicle not under our control), ``taking_off`` (``auto_start`` only), ``joining`
 from the vehicle's state onto the trajectory), ``tracking``, ``holding`` (stopped at a point:
 no trajectory, a stale one, or none could be joined), ``refused`` (the trajectory exceeds the
 autopilot's limits), ``pilot`` (someone else changed the mode: we stopped commanding),
-``exiting`` (the on-exit action).
+``exiting`` (the on-exit action); with a trajectory that has sorties (``has_mission``) and
+``auto_start``, ``returning``, ``landing``, ``landed``, ``awaiting_swap``, ``swap_overdue``
+(:mod:`.sortie`, which runs those phases).
 
 Start-up with ``auto_start`` (``shared/reference/mavlink-autopilots.md``):
 
@@ -59,6 +61,7 @@ from .autopilot import (
     autopilot_from_heartbeat,
     autopilot_named,
 )
+from .battery import BatteryReading, EnduranceEstimate
 from .connection import CommandResult
 from .limits import (
     LIMIT_CHECK_MODES,
@@ -78,6 +81,7 @@ from .protocol import (
 )
 from .schedule import Schedule, ScheduledTrajectory
 from .setpoint import YAW_MODES, SetpointEnu, heading_for
+from .sortie import SORTIE_PHASES, SortieConfig, SortieFlight
 
 __all__ = [
     "EXIT_ACTIONS",
@@ -94,7 +98,7 @@ __all__ = [
 ]
 
 PHASES = ("waiting", "taking_off", "joining", "tracking", "holding", "refused", "pilot",
-          "exiting")
+          "exiting", *SORTIE_PHASES)
 EXIT_ACTIONS = ("hold", "land")
 
 
@@ -124,6 +128,7 @@ class FlightConfig:
         setpoint_lead: each setpoint is the trajectory's state this far ahead, s, to make up
             for the autopilot's response delay (0: none). Tracking errors are always measured
             against the trajectory at the time of the measurement.
+        sorties: landing, swap and rejoin at a mission's turnarounds (:mod:`.sortie`).
     """
 
     autopilot: str = "auto"
@@ -146,6 +151,7 @@ class FlightConfig:
     airborne_altitude: float = 1.0
     setpoint_lead: float = 0.0
     state_timeout: float = 2.0
+    sorties: SortieConfig = field(default_factory=SortieConfig)
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_CHOICES:
@@ -179,6 +185,7 @@ class VehicleView:
         yaw: heading, rad from east (ENU), None before the first ATTITUDE.
         session: increments at every link-up (a reconnection is a new session).
         target_type_mask, target_position: the POSITION_TARGET_LOCAL_NED echo (ENU), if any.
+        battery: SYS_STATUS / BATTERY_STATUS (:mod:`.battery`), None before either arrived.
     """
 
     autopilot: int
@@ -193,6 +200,7 @@ class VehicleView:
     session: int = 0
     target_type_mask: int | None = None
     target_position: np.ndarray | None = None
+    battery: BatteryReading | None = None
 
 
 @dataclass(frozen=True)
@@ -256,6 +264,7 @@ class Observation:
         trajectories: trajectories received since the last step.
         stale: the trajectory source is stale (the node decides: planner gone, clock stopped).
         errors: errors found outside the controller (e.g. a malformed trajectory message).
+        swap_reported: someone said the battery was swapped (the ``battery_swapped`` service).
     """
 
     now: float
@@ -266,6 +275,7 @@ class Observation:
     trajectories: Sequence[ScheduledTrajectory] = ()
     stale: bool = False
     errors: Sequence[str] = ()
+    swap_reported: bool = False
 
 
 @dataclass(frozen=True)
@@ -291,6 +301,13 @@ class TrackerStatus:
     warnings: tuple[LimitViolation, ...] = ()
     vehicle_limits: VehicleLimitValues | None = None
     refused_trajectory_id: int = 0
+    battery: BatteryReading | None = None
+    endurance: EnduranceEstimate | None = None
+    sortie: int = 0  # the sortie flown or waited for (1: the first; 0: no mission)
+    swaps: int = 0
+    early_returns: int = 0
+    schedule_shift: float = 0.0  # s the schedule was moved later by late swaps
+    landing_error: float = math.nan  # horizontal distance of the last landing to the base, m
 
 
 @dataclass(frozen=True)
@@ -384,6 +401,7 @@ class FlightController:
         self._exit_started: float | None = None
         self._exit_last_request = -math.inf
         self._exit_status = ExitStatus(False, False, "")
+        self._sortie = SortieFlight(config.sorties)
 
     # ------------------------------------------------------------------------ public helpers
 
@@ -423,12 +441,13 @@ class FlightController:
                     self.phase = "waiting"
                     self._startup = None
             autopilot = self._resolve_autopilot(vehicle)
+            self._observe_battery(obs, vehicle)
         if vehicle is not None and autopilot is not None:
             if self._limits_session != vehicle.session:
                 self._limits_session = vehicle.session
                 step.read_parameters = autopilot.limit_parameter_names()
             self._judge(obs.now)
-            flying = self.phase in (*_FLYING, "exiting") or (
+            flying = self.phase in (*_FLYING, "exiting", "returning", "landing") or (
                 self.phase == "taking_off" and self._commanding)
             brief_gap = flying and vehicle.position is not None and (
                 vehicle.position_age <= self.config.state_timeout)
@@ -516,7 +535,7 @@ class FlightController:
     def _no_state(self, now: float, vehicle: VehicleView) -> None:
         self._message = ("waiting for a position estimate (LOCAL_POSITION_NED)"
                          if vehicle.position is None else "waiting for a fresh vehicle state")
-        if self.phase not in ("pilot", "taking_off"):
+        if self.phase not in ("pilot", "taking_off", *SORTIE_PHASES):
             self.phase = "waiting"
         self._clear_source()
         self._finish_exit_if_idle("no vehicle state", confirmed=not self._commanding)
@@ -653,6 +672,9 @@ class FlightController:
     def _flight_step(self, obs: Observation, vehicle: VehicleView, autopilot: Autopilot,
                      step: Step) -> None:
         now = obs.now
+        if self._sortie.active:
+            self._sortie.step(self, obs, vehicle, autopilot, step)
+            return
         guided = autopilot.is_guided(vehicle.custom_mode)
         in_control = guided and vehicle.armed and self._airborne(vehicle)
         if self._commanding and not guided:
@@ -681,6 +703,7 @@ class FlightController:
             self._message = "the vehicle is no longer airborne: waiting"
         if self.phase in _FLYING:
             self._fly(obs, vehicle, step)
+            self._sortie.after_tracking(self, obs, vehicle, autopilot, step)
             return
         # waiting, refused on the ground, or pilot
         if in_control:
@@ -693,12 +716,7 @@ class FlightController:
         latest = self._schedule.latest()
         given_up = self._gave_up == (vehicle.session, self._schedule.arrivals)
         if self.config.auto_start and latest is not None and not obs.stale and not given_up:
-            self._gave_up = None
-            self.phase = "taking_off"
-            stage = "stream" if autopilot.stream_before_mode_s > 0 else "mode"
-            self._startup = _Startup(stage=stage, ground=vehicle.position.copy())
-            self._yaw = self._fixed_yaw = vehicle.yaw
-            self._takeoff_step(obs, vehicle, autopilot, step)
+            self._start_takeoff(obs, vehicle, autopilot, step)
             return
         self.phase = "waiting"
         if self._refused:
@@ -718,6 +736,25 @@ class FlightController:
                              "off)")
         step.setpoint = self._idle_setpoint(vehicle, autopilot)
 
+    def _start_takeoff(self, obs: Observation, vehicle: VehicleView, autopilot: Autopilot,
+                       step: Step) -> None:
+        """Begin auto_start's sequence (mode, arm, take-off) from where the vehicle is."""
+        self._gave_up = None
+        self.phase = "taking_off"
+        stage = "stream" if autopilot.stream_before_mode_s > 0 else "mode"
+        self._startup = _Startup(stage=stage, ground=vehicle.position.copy())
+        self._yaw = self._fixed_yaw = vehicle.yaw
+        self._takeoff_step(obs, vehicle, autopilot, step)
+
+    def _observe_battery(self, obs: Observation, vehicle: VehicleView) -> None:
+        """The battery into the sortie's estimator; a reported swap passed on."""
+        if obs.swap_reported:
+            self._sortie.report_swap()
+        latest = self._schedule.latest()
+        airborne = vehicle.armed and vehicle.position is not None and self._airborne(vehicle)
+        self._sortie.observe_battery(vehicle.battery, airborne,
+                                     latest.mission if latest is not None else None)
+
     def _idle_setpoint(self, vehicle: VehicleView, autopilot: Autopilot) -> SetpointEnu | None:
         """PX4 needs a stream before OFFBOARD can be selected: hold where the vehicle is."""
         if autopilot.stream_before_mode_s <= 0 or vehicle.position is None:
@@ -733,7 +770,12 @@ class FlightController:
         if self._refused:
             self._hold_from(now, measured, "refused")
         elif self._schedule.latest() is not None:
+            rejoining = self._sortie.rejoining
+            self._schedule = self._sortie.rejoin_schedule(
+                self._schedule, now, measured.position, self._approach_limits().v_max)
             self._join_from(now, measured)
+            if rejoining:
+                self._message = self._sortie.message
         else:
             self._hold_from(now, measured, "holding")
 
@@ -1080,6 +1122,9 @@ class FlightController:
             vector = (float(error[0]), float(error[1]), float(error[2]))
         self._reference_at_measurement = None
         flown = self._flown if self.phase == "tracking" else None
+        latest = self._schedule.latest()
+        sortie = self._sortie
+        mission = latest is not None and latest.mission is not None
         return TrackerStatus(
             phase=self.phase,
             message=self._message,
@@ -1100,4 +1145,11 @@ class FlightController:
             warnings=self._warnings,
             vehicle_limits=self._limits,
             refused_trajectory_id=self._refused_id,
+            battery=vehicle.battery if vehicle else None,
+            endurance=sortie.estimate,
+            sortie=sortie.sorties if mission or sortie.swaps else 0,
+            swaps=sortie.swaps,
+            early_returns=sortie.early_returns,
+            schedule_shift=sortie.shift,
+            landing_error=sortie.landing_error,
         )

@@ -15,11 +15,34 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from ..planning.region import Limits
 from ..planning.transition import PrefixedTrajectory, State
 from .limits import TrajectoryUsage, trajectory_usage
 
-__all__ = ["ScheduledTrajectory", "Schedule"]
+__all__ = ["Mission", "ScheduledTrajectory", "Schedule"]
+
+
+@dataclass(frozen=True)
+class Mission:
+    """The mission block of a trajectory (Trajectory.msg; ENU m, s).
+
+    Attributes:
+        base: the landing point. hover: the point above it where sorties begin and end.
+        turnaround_start: loop time of the window's start (mod the cycle period).
+        turnaround_duration: the window's length.
+        sortie_time: flight time of one sortie (hover point to hover point).
+        endurance_s, reserve: the battery the mission was planned for.
+    """
+
+    base: np.ndarray
+    hover: np.ndarray
+    turnaround_start: float
+    turnaround_duration: float
+    sortie_time: float
+    endurance_s: float
+    reserve: float
 
 
 @dataclass(frozen=True)
@@ -34,6 +57,7 @@ class ScheduledTrajectory:
         usage: what it really reaches (horizontal maxima).
         received_time: when the tracker got it, s (same clock).
         sequence: arrival number (set by :meth:`Schedule.with_trajectory`).
+        mission: its sorties' turnaround (None: a trajectory without sorties).
     """
 
     trajectory_id: int
@@ -43,6 +67,7 @@ class ScheduledTrajectory:
     usage: TrajectoryUsage | None = None
     received_time: float = 0.0
     sequence: int = 0
+    mission: Mission | None = None
 
     @classmethod
     def create(
@@ -53,6 +78,7 @@ class ScheduledTrajectory:
         *,
         declared: Limits | None = None,
         received_time: float = 0.0,
+        mission: Mission | None = None,
     ) -> ScheduledTrajectory:
         """With ``usage`` computed from the trajectory."""
         usage = trajectory_usage(
@@ -62,7 +88,7 @@ class ScheduledTrajectory:
             declared_j_max=None if declared is None else declared.j_max,
         )
         return cls(int(trajectory_id), float(start_time), trajectory, declared, usage,
-                   float(received_time))
+                   float(received_time), mission=mission)
 
     def state(self, t: float) -> State:
         """Position, velocity, acceleration at time ``t`` (timing contract; ENU)."""

@@ -67,6 +67,7 @@ def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
         session=(telemetry.link_changes + 1) // 2,
         target_type_mask=None if target is None else target.type_mask,
         target_position=None if target is None else ned_to_enu(target.position),
+        battery=telemetry.battery,
     )
 
 
@@ -168,6 +169,7 @@ class Tracker:
         self._errors: collections.deque[str] = collections.deque(maxlen=10)
         self._tokens: set[int] = set()
         self._stale = False
+        self._swap_reported = False
         self._exit_request: str | None = None
         self._exit_status = ExitStatus(False, False, "")
         self._latest: TickRecord | None = None
@@ -213,6 +215,10 @@ class Tracker:
         """New settings, used from the next tick on (the tick rate stays as it was)."""
         self.config = config
         self._controller.config = config
+
+    def report_swap(self) -> None:
+        """Someone swapped the battery (thread-safe); the sortie goes on at the next tick."""
+        self._swap_reported = True
 
     def set_stale(self, stale: bool) -> None:
         """Whether the trajectory source is stale (thread-safe)."""
@@ -263,6 +269,7 @@ class Tracker:
                 trajectories=trajectories,
                 stale=self._stale,
                 errors=errors,
+                swap_reported=self._take_swap(),
             )
         )
         for command in step.commands:
@@ -279,6 +286,10 @@ class Tracker:
         if step.setpoint is None:
             return None
         return to_ned(step.setpoint)
+
+    def _take_swap(self) -> bool:
+        swapped, self._swap_reported = self._swap_reported, False
+        return swapped
 
     def _sent(self, setpoint: object, sent_at: float) -> None:
         del setpoint
