@@ -70,6 +70,25 @@ def layout(seed: int) -> tuple[list[tuple[float, float, float]], list[tuple[floa
     return points, moved
 
 
+def best_lag(session, since: float, until: float) -> tuple[float, float]:
+    """(lag s, RMS m): the reference's time shift that best explains the observed positions.
+
+    The RMS left at that shift says how much of the error is a pure lag.
+    """
+    samples = session.positions(since, until)
+    best = (0.0, math.inf)
+    for lag in np.arange(-0.1, 0.6, 0.01):
+        errors = []
+        for t, position, _ in samples:
+            reference = session.ros.reference(t - lag)
+            if reference is not None:
+                errors.append(float(np.hypot(*(position - reference)[:2])))
+        rms = float(np.sqrt(np.mean(np.square(errors)))) if errors else math.inf
+        if rms < best[1]:
+            best = (round(float(lag), 2), round(rms, 3))
+    return best
+
+
 @contextlib.contextmanager
 def realtime_lock():
     """Hold the machine's real-time lock (other helpers' SITL runs wait)."""
@@ -125,6 +144,7 @@ def fly(autopilot: str, seed: int, context) -> dict[str, object]:
             result["loop_max_m"] = round(float(errors.max()), 3)
             late = session.horizontal_errors(since + 5.0, end)
             result["loop_after_5s_rms_m"] = round(float(np.sqrt(np.mean(late**2))), 3)
+            result["lag_s"], result["rms_at_lag_m"] = best_lag(session, since, end)
             left = [s.phase_name for s in list(ros.states)
                     if since <= chain.stamp(s) <= end and s.phase_name != "tracking"]
             result["left_tracking"] = sorted(set(left))

@@ -6,7 +6,10 @@ parameters under a full ROS install):
 
 - the vehicle: ``sitl_vehicle`` (ftop's simulated ArduCopter, the default) or, with
   ``--autopilot arducopter``, a real ArduCopter SITL (found in ``--arducopter PATH``,
-  ``$FTOP_ARDUCOPTER``, ``arducopter`` on PATH or ``../shared/sitl/arducopter``), on loopback;
+  ``$FTOP_ARDUCOPTER``, ``arducopter`` on PATH or ``../shared/sitl/arducopter``), or, with
+  ``--autopilot px4``, a real PX4 SITL with its SIH physics (``--px4 PATH``, ``$FTOP_PX4``,
+  ``px4`` on PATH or ``../shared/px4/bin/px4``; its ``etc/`` start-up tree next to ``bin/``),
+  on loopback;
 - ``tracker_node`` with ``auto_start``: mode, arming, take-off, then the trajectory;
 
 every node with the parameters of ``config/demo.yaml`` (the launch file uses the same file);
@@ -81,6 +84,48 @@ def find_arducopter(explicit: str | None) -> Path | None:
         if candidate and Path(candidate).is_file() and os.access(candidate, os.X_OK):
             return Path(candidate).resolve()
     return None
+
+
+def find_px4(explicit: str | None) -> Path | None:
+    """The PX4 SITL binary (``px4_sitl_default``, SIH), with its ``etc/`` at ``../etc``.
+
+    In this order: the argument, ``$FTOP_PX4``, ``px4`` on PATH, then
+    ``../shared/px4/bin/px4`` next to the project's root.
+    """
+    candidates = [explicit, os.environ.get("FTOP_PX4"), shutil.which("px4")]
+    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+        candidates.append(str(root.parent / "shared" / "px4" / "bin" / "px4"))
+    for candidate in candidates:
+        if not candidate:
+            continue
+        path = Path(candidate).resolve()
+        if path.is_file() and os.access(path, os.X_OK) and (path.parent.parent / "etc").is_dir():
+            return path
+    return None
+
+
+def _px4_bin(binary: Path, target: Path) -> None:
+    """A scratch bin/ of PX4's commands: ``px4`` and every ``px4-<command>`` linked to it.
+
+    Some copies of a PX4 build carry the command links as 3-byte files holding ``px4``; the
+    start-up script runs them by name from PATH, so they must be real links to the binary.
+    """
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    for entry in sorted(binary.parent.iterdir()):
+        stub = entry.name.startswith("px4-") and (entry.is_symlink() or (
+            entry.is_file() and entry.stat().st_size < 8 and entry.read_bytes().strip() == b"px4"
+        ))
+        (target / entry.name).symlink_to(binary if entry.name == binary.name or stub else entry)
+
+
+def _free_px4_instance() -> int:
+    """A PX4 instance number 0..9 whose lock file (``/tmp/px4_lock-N``) no PX4 holds."""
+    for instance in range(10):
+        if not Path(f"/tmp/px4_lock-{instance}").exists():
+            return instance
+    raise RuntimeError("no free PX4 SITL instance (/tmp/px4_lock-0..9 all exist)")
 
 
 def _executable(name: str) -> str:
@@ -179,6 +224,21 @@ def _node_command(executable: str, node: str, params_file: Path,
 
 
 def _vehicle_spec(args: argparse.Namespace, params_file: Path, work: Path) -> ProcessSpec:
+    if args.autopilot == "px4":
+        binary = find_px4(args.px4)
+        assert binary is not None  # checked by main
+        scratch = work / "px4"
+        bin_dir = scratch / "bin"
+        _px4_bin(binary, bin_dir)
+        state = scratch / "wd"  # parameters.bson, dataman, logs: fresh every run
+        if state.exists():
+            shutil.rmtree(state)
+        state.mkdir(parents=True)
+        command = [str(bin_dir / binary.name), "-d", "-i", str(args.px4_instance), "-w",
+                   str(state), str(binary.parent.parent / "etc")]
+        environment = {"PX4_SYS_AUTOSTART": "10040", "PX4_SIM_MODEL": "sihsim_quadx",
+                       "PATH": f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}"}
+        return ProcessSpec("px4", command, env=environment, cwd=str(state), stop_timeout=3.0)
     if args.autopilot == "arducopter":
         binary = find_arducopter(args.arducopter)
         assert binary is not None  # checked by main
@@ -200,9 +260,13 @@ def _node_specs(
     args: argparse.Namespace, problem_file: Path, params_file: Path
 ) -> list[ProcessSpec]:
     problem = {"problem_file": str(problem_file)}
+    tracker: dict[str, object] = {}
+    if args.autopilot == "px4":
+        # PX4's offboard link sends to 14540 + its instance number
+        tracker["mavlink_url"] = f"udpin:127.0.0.1:{14540 + args.px4_instance}"
     return [
-        ProcessSpec("tracker", _node_command("tracker_node", "tracker_node", params_file),
-                    stop_timeout=20.0),
+        ProcessSpec("tracker", _node_command("tracker_node", "tracker_node", params_file,
+                                             tracker or None), stop_timeout=20.0),
         ProcessSpec("planner", _node_command("planner_node", "planner_node", params_file,
                                              problem)),
         ProcessSpec("estimator", _node_command("estimator_node", "estimator_node",
@@ -320,6 +384,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         codes = launcher.stop_all()
         launcher.__exit__(None, None, None)
+        if args.autopilot == "px4":  # its socket file outlives it (shared between runs)
+            Path(f"/tmp/px4-sock-{args.px4_instance}").unlink(missing_ok=True)
         monitor.node.destroy_node()
         context.try_shutdown()
     if interrupted:
@@ -354,11 +420,12 @@ def build_parser() -> argparse.ArgumentParser:
     share = _share_dir()
     parser = argparse.ArgumentParser(
         prog="ftop_demo", description="Fly a whole ftop monitoring mission and report on it.")
-    parser.add_argument("--autopilot", choices=("sitl_vehicle", "arducopter"),
+    parser.add_argument("--autopilot", choices=("sitl_vehicle", "arducopter", "px4"),
                         default="sitl_vehicle",
-                        help="the MAVLink vehicle: ftop's stand-in (default) or a real "
-                             "ArduCopter SITL")
+                        help="the MAVLink vehicle: ftop's stand-in (default), a real "
+                             "ArduCopter SITL or a real PX4 SITL (SIH)")
     parser.add_argument("--arducopter", help="path of the ArduCopter SITL binary")
+    parser.add_argument("--px4", help="path of the PX4 SITL binary (bin/px4, etc/ next to bin/)")
     parser.add_argument("--scenario", default=str(share / "demo.yaml"),
                         help="problem YAML of the mission (default: the demo scenario)")
     parser.add_argument("--replan", default=str(share / "demo_replan.yaml"),
@@ -382,6 +449,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ftop_demo``."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.autopilot == "px4":
+        if find_px4(args.px4) is None:
+            print("ftop_demo: error: no PX4 SITL found: give --px4 PATH, set FTOP_PX4, put px4 "
+                  "on PATH or provide ../shared/px4/bin/px4 (with its etc/ next to bin/)",
+                  file=sys.stderr)
+            return EXIT_BAD_INPUT
+        try:
+            args.px4_instance = _free_px4_instance()
+        except RuntimeError as error:
+            print(f"ftop_demo: error: {error}", file=sys.stderr)
+            return EXIT_FAILED
     if args.autopilot == "arducopter" and find_arducopter(args.arducopter) is None:
         print("ftop_demo: error: no ArduCopter SITL found: give --arducopter PATH, set "
               "FTOP_ARDUCOPTER, put arducopter on PATH or provide ../shared/sitl/arducopter",

@@ -130,7 +130,8 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "frame_id": ("map", "ENU frame of trajectories, pose, setpoint (LOCAL_NED origin).", None,
                  True),
     "setpoint_lead_s": (0.0, "Send the trajectory's state this far ahead, s, to make up for "
-                        "the autopilot's response delay (0: none).", float_range(0.0, 2.0), False),
+                        "a response delay of the airframe (0: none; PX4 needs none: see "
+                        "acceleration_feedforward).", float_range(0.0, 2.0), False),
     "acceleration_feedforward": ("auto", "auto (compensated on PX4, plain otherwise), plain "
                                  "(the trajectory's acceleration as it is) or compensated "
                                  "(horizontal (1 + MPC_XY_VEL_D_ACC) a + c v: PX4's velocity "

@@ -39,8 +39,13 @@ def circle(t, radius=8.0, speed=5.0):
     return p, v, a
 
 
-def fly_model(feedforward, *, drag=1.0, duration=40.0, dt=0.004):
-    """RMS horizontal error (m) of the model over the last 20 s of a 5 m/s circle."""
+def fly_model(feedforward, *, drag=1.0, duration=40.0, dt=0.004, tilt_lag=0.0, lead=0.0):
+    """RMS horizontal error (m) of the model over the last 20 s of a 5 m/s circle.
+
+    ``feedforward(a, v, a_ahead, v_ahead)`` or ``feedforward(a, v)``; ``tilt_lag``: the
+    airframe's acceleration follows the commanded one as a first-order lag of this time
+    constant (s); ``lead``: how far ahead (s) the ``*_ahead`` states are taken.
+    """
     p, v, _ = circle(0.0)
     p, v = p.copy(), v.copy()
     integral = np.zeros(2)
@@ -48,17 +53,23 @@ def fly_model(feedforward, *, drag=1.0, duration=40.0, dt=0.004):
     previous = v.copy()
     alpha = dt / (dt + 1.0 / (2 * math.pi * VELD_LP))
     errors = []
+    thrust = np.zeros(2)
     for k in range(int(duration / dt)):
         t = k * dt
         p_ref, v_ref, a_ref = circle(t)
-        a_ff = feedforward(a_ref, v_ref)
+        if lead:
+            _, v_ahead, a_ahead = circle(t + lead)
+            a_ff = feedforward(a_ref, v_ref, a_ahead, v_ahead)
+        else:
+            a_ff = feedforward(a_ref, v_ref)
         v_sp = v_ref + KP * (p_ref - p)
         measured = (v - previous) / dt
         previous = v.copy()
         filtered += alpha * (measured - filtered)
         a_sp = a_ff + KV * (v_sp - v) + integral - KD * filtered
         integral += KI * (v_sp - v) * dt
-        a = a_sp - drag * v  # the airframe: commanded acceleration less linear drag
+        thrust = a_sp if tilt_lag == 0 else thrust + dt / tilt_lag * (a_sp - thrust)
+        a = thrust - drag * v  # the airframe: the thrust's acceleration less linear drag
         v = v + a * dt
         p = p + v * dt
         if t > duration - 20.0:
@@ -81,6 +92,20 @@ def test_the_correction_makes_the_px4_model_track():
     assert fly_model(lambda a, v: a, drag=0.0) > 0.1
 
 
+def test_the_look_ahead_makes_up_for_the_tilt_lag():
+    # the tilt (and the thrust's direction) follows the commanded acceleration 0.15 s late
+    # (PX4's attitude P gain 6.5/s): the look-ahead of that time constant takes it out
+    def compensated(a, v, a_ahead=None, v_ahead=None):
+        return Feedforward("compensated", KD, 1.0, 0.15).apply(
+            np.append(a, 0.0), np.append(v, 0.0),
+            None if a_ahead is None else np.append(a_ahead, 0.0),
+            None if v_ahead is None else np.append(v_ahead, 0.0))[:2]
+
+    without = fly_model(compensated, tilt_lag=0.15)
+    with_lead = fly_model(compensated, tilt_lag=0.15, lead=0.15)
+    assert with_lead < 0.5 * without, (with_lead, without)
+
+
 def test_compensated_acceleration_is_horizontal_only():
     result = compensated_acceleration(np.array([1.0, -2.0, 3.0]), np.array([4.0, 5.0, 6.0]),
                                       derivative_gain=0.2, drag=0.5)
@@ -88,7 +113,17 @@ def test_compensated_acceleration_is_horizontal_only():
     plain = Feedforward()
     assert plain.apply(np.array([1.0, 2.0, 3.0]), np.ones(3)) == pytest.approx([1, 2, 3])
     assert Feedforward("compensated", 0.2, 1.0).describe() == (
-        "compensated: (1 + 0.20) a + 1.00 v")
+        "compensated: a + 0.20 a + 1.00 v")
+    # with a look-ahead: a(t + lead) + K_d a(t) + c v(t + lead)
+    leading = Feedforward("compensated", 0.2, 0.5, 0.15)
+    assert leading.apply(np.array([1.0, 2.0, 3.0]), np.array([1.0, 1.0, 1.0]),
+                         np.array([2.0, 0.0, 9.0]), np.array([4.0, -2.0, 7.0])) == (
+        pytest.approx([2.0 + 0.2 + 2.0, 0.0 + 0.4 - 1.0, 3.0]))
+    assert leading.describe() == "compensated: a(t + 0.15 s) + 0.20 a + 0.50 v(t + 0.15 s)"
+    # without the state ahead it is the same as without a lead
+    assert leading.apply(np.array([1.0, 2.0, 3.0]), np.ones(3)) == pytest.approx(
+        compensated_acceleration(np.array([1.0, 2.0, 3.0]), np.ones(3), derivative_gain=0.2,
+                                 drag=0.5))
 
 
 def attitude_for(thrust_ne, yaw=0.0):

@@ -238,26 +238,45 @@ class TelemetryDrag:
 
 @dataclass(frozen=True)
 class Feedforward:
-    """What the tracker adds to the trajectory's acceleration: mode, gain, drag (see above).
+    """What the tracker adds to the trajectory's acceleration: mode, gain, drag, look-ahead.
 
     ``mode``: ``plain`` or ``compensated`` (``auto`` resolved); ``derivative_gain``: the
     velocity loop's D gain on the measured acceleration (MPC_XY_VEL_D_ACC; 0 where the
-    autopilot has none); ``drag``: the current drag estimate, 1/s.
+    autopilot has none); ``drag``: the current drag estimate, 1/s; ``lead``: the attitude
+    loop's time constant (s; 1 / MC_ROLL_P, MC_PITCH_P on PX4): the tilt, and with it the
+    acceleration, follows a commanded acceleration about this late, so the acceleration and
+    drag terms are taken from the trajectory this far ahead.
     """
 
     mode: str = "plain"
     derivative_gain: float = 0.0
     drag: float = 0.0
+    lead: float = 0.0
 
-    def apply(self, acceleration: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """The acceleration to send for a trajectory state (any frame with z vertical)."""
+    def apply(self, acceleration: np.ndarray, velocity: np.ndarray,
+              ahead_acceleration: np.ndarray | None = None,
+              ahead_velocity: np.ndarray | None = None) -> np.ndarray:
+        """The acceleration to send for a trajectory state (any frame with z vertical).
+
+        ``ahead_*``: the trajectory's state ``lead`` s later (None: the state itself). The
+        horizontal result is ``a(t + lead) + K_d a(t) + c v(t + lead)``: what the airframe
+        needs when the tilt follows ``lead`` late and the D term sees the acceleration of now.
+        """
+        result = np.array(acceleration, dtype=float)
         if self.mode != "compensated":
-            return np.array(acceleration, dtype=float)
-        return compensated_acceleration(acceleration, velocity,
-                                        derivative_gain=self.derivative_gain, drag=self.drag)
+            return result
+        a_ahead = result if ahead_acceleration is None else np.asarray(ahead_acceleration,
+                                                                       dtype=float)
+        v_ahead = np.asarray(velocity if ahead_velocity is None else ahead_velocity,
+                             dtype=float)
+        result[:2] = (a_ahead[:2] + self.derivative_gain * result[:2]
+                      + self.drag * v_ahead[:2])
+        return result
 
     def describe(self) -> str:
-        """E.g. ``compensated: (1 + 0.20) a + 0.98 v``."""
+        """E.g. ``compensated: a(t + 0.15 s) + 0.20 a + 0.98 v(t + 0.15 s)``."""
         if self.mode != "compensated":
             return "plain: the trajectory's acceleration"
-        return f"compensated: (1 + {self.derivative_gain:.2f}) a + {self.drag:.2f} v"
+        ahead = f"(t + {self.lead:.2f} s)" if self.lead > 0 else ""
+        return (f"compensated: a{ahead} + {self.derivative_gain:.2f} a + {self.drag:.2f} "
+                f"v{ahead}")

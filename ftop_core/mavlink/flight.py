@@ -320,6 +320,9 @@ class Step:
     commands: list[CommandLong] = field(default_factory=list)
     read_parameters: tuple[str, ...] = ()
     approach: ApproachRequest | None = None
+    #: The trajectory's state ``feedforward_lead`` s after the setpoint's (tracking and
+    #: joining only; None otherwise): the acceleration feed-forward's look-ahead.
+    feedforward_state: State | None = None
 
 
 @dataclass
@@ -362,6 +365,8 @@ class FlightController:
         self._last_command_id = 0
         self._last_command_result = 255
         self._autopilot: Autopilot | None = None
+        #: Look-ahead of :attr:`Step.feedforward_state`, s (set by the tracker; 0: none).
+        self.feedforward_lead = 0.0
         self._limits: VehicleLimitValues | None = None
         self._limits_session: int | None = None
         self._schedule = Schedule()
@@ -853,6 +858,9 @@ class FlightController:
         if yaw is not None:
             self._yaw = yaw
         step.setpoint = SetpointEnu(state.position, state.velocity, state.acceleration, yaw)
+        if self.feedforward_lead > 0.0:
+            step.feedforward_state = self._ahead_state(
+                now + self.config.setpoint_lead + self.feedforward_lead)
         self._reference_at_measurement = self._source_state(now - vehicle.position_age)
 
     # --------------------------------------------------------------------------- take-off

@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
+from ..planning.transition import State
 from .connection import DEFAULT_MESSAGE_RATES, MavlinkLink, ParameterResult, Telemetry
 from .feedforward import DragEstimator, Feedforward, TelemetryDrag
 from .flight import (
@@ -48,6 +49,8 @@ __all__ = ["PX4_DERIVATIVE_GAIN", "TickRecord", "Tracker", "vehicle_view"]
 
 #: PX4's velocity-loop D gain on the measured acceleration (v1.16 default 0.2).
 PX4_DERIVATIVE_GAIN = "MPC_XY_VEL_D_ACC"
+#: PX4's attitude P gains (1/s): the tilt follows its setpoint with time constant 1 / P.
+PX4_ATTITUDE_GAINS = ("MC_ROLL_P", "MC_PITCH_P")
 
 
 def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
@@ -193,6 +196,7 @@ class Tracker:
         self._worker = _ApproachWorker()
         self._drag = TelemetryDrag(DragEstimator())
         self._derivative_gain: float | None = None  # MPC_XY_VEL_D_ACC once read
+        self._attitude_lead: float | None = None  # 1 / MC_ROLL_P, MC_PITCH_P once read
         self._gain_session: int | None = None
         self._feedforward = Feedforward()
         self.link = MavlinkLink(
@@ -305,7 +309,7 @@ class Tracker:
             self._on_tick(record)
         if step.setpoint is None:
             return None
-        return to_ned(self._with_feedforward(step.setpoint))
+        return to_ned(self._with_feedforward(step.setpoint, step.feedforward_state))
 
     def _update_feedforward(self, vehicle: VehicleView | None) -> None:
         """Feed the drag estimator; resolve the mode; read MPC_XY_VEL_D_ACC once per link."""
@@ -320,27 +324,37 @@ class Tracker:
             wanted == "auto" and autopilot is not None and autopilot.name == "px4")
         if not compensated:
             self._feedforward = Feedforward()
+            self._controller.feedforward_lead = 0.0
             return
         if autopilot is not None and autopilot.name == "px4" and vehicle is not None and (
             self._gain_session != vehicle.session
         ):
             self._gain_session = vehicle.session
-            self.link.request_parameters([PX4_DERIVATIVE_GAIN], self._gain_read)
-        gain = self._derivative_gain if autopilot is not None and autopilot.name == "px4" else 0.0
+            self.link.request_parameters(
+                [PX4_DERIVATIVE_GAIN, *PX4_ATTITUDE_GAINS], self._gain_read)
+        px4 = autopilot is not None and autopilot.name == "px4"
+        gain = self._derivative_gain if px4 else 0.0
+        lead = self._attitude_lead if px4 else 0.0
         self._feedforward = Feedforward("compensated", float(gain or 0.0),
-                                        self._drag.estimator.coefficient)
+                                        self._drag.estimator.coefficient, float(lead or 0.0))
+        self._controller.feedforward_lead = self._feedforward.lead
 
     def _gain_read(self, result: ParameterResult) -> None:
         value = result.values.get(PX4_DERIVATIVE_GAIN)
         if value is not None and 0.0 <= value <= 2.0:
             self._derivative_gain = float(value)
+        gains = [result.values.get(name) for name in PX4_ATTITUDE_GAINS]
+        if all(g is not None and 1.0 <= g <= 50.0 for g in gains):
+            self._attitude_lead = 1.0 / min(gains)  # the slower axis' time constant
 
-    def _with_feedforward(self, setpoint: SetpointEnu) -> SetpointEnu:
+    def _with_feedforward(self, setpoint: SetpointEnu, ahead: State | None) -> SetpointEnu:
         feedforward = self._feedforward
         if setpoint.position_only or feedforward.mode != "compensated":
             return setpoint
-        return replace(setpoint, acceleration=feedforward.apply(setpoint.acceleration,
-                                                                setpoint.velocity))
+        return replace(setpoint, acceleration=feedforward.apply(
+            setpoint.acceleration, setpoint.velocity,
+            None if ahead is None else ahead.acceleration,
+            None if ahead is None else ahead.velocity))
 
     def _sent(self, setpoint: object, sent_at: float) -> None:
         del setpoint
