@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from ftop_msgs.msg import PoiArray, PointOfInterest, TrajectorySegment
+from ftop_msgs.msg import KeepOutZone, PoiArray, PointOfInterest, TrajectorySegment, Zones
 from ftop_msgs.msg import Trajectory as TrajectoryMsg
 from geometry_msgs.msg import Point, PoseStamped, Vector3
 from nav_msgs.msg import Path
@@ -24,7 +24,13 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ftop_core.planning.planfile import Plan
-from ftop_core.planning.problem import Problem, ProblemError, Vehicle, problem_from_dict
+from ftop_core.planning.problem import (
+    Problem,
+    ProblemError,
+    Vehicle,
+    problem_from_dict,
+    zones_from_dict,
+)
 from ftop_core.planning.trajectory import (
     TRAJECTORY_FORMAT_VERSION,
     LineSegment,
@@ -35,6 +41,7 @@ from ftop_core.planning.trajectory import (
 )
 from ftop_core.planning.trajectory_message import segment_dict, trajectory_from_fields
 from ftop_core.planning.transition import PrefixedTrajectory
+from ftop_core.planning.zones import Zones as ZoneSet
 
 __all__ = [
     "markers_from_plan",
@@ -47,6 +54,9 @@ __all__ = [
     "time_to_ns",
     "trajectory_from_msg",
     "trajectory_to_msg",
+    "zone_markers",
+    "zones_from_msg",
+    "zones_to_msg",
 ]
 
 _NS_PER_S = 1_000_000_000
@@ -299,7 +309,8 @@ def markers_from_plan(
     """POI discs coloured by their predicted peak variance (green low, red = the worst bound).
 
     Namespaces: ``poi_regions`` (flat cylinders of the observation radius at the POI's height)
-    and ``poi_labels`` (text: id, observations per loop d_i, peak variance). A DELETEALL marker
+    and ``poi_labels`` (text: id, observations per loop d_i, peak variance); with zones also
+    ``zones`` (:func:`zone_markers`). A DELETEALL marker
     comes first, so that POIs of an older plan disappear.
     """
     header = Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
@@ -324,4 +335,104 @@ def markers_from_plan(
         label.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
         label.text = f"{poi.id} d={observations} P={peak:.3g}"
         markers.extend([disc, label])
+    if problem.zones is not None:
+        markers.extend(zone_markers(problem.zones, header, problem.vehicle.altitude))
     return MarkerArray(markers=markers)
+
+
+def zones_from_msg(message: Zones, *, frame_id: str = "map") -> ZoneSet | None:
+    """The zones of an ftop_msgs/Zones (None: no fence and no keep-out zone).
+
+    Structure only (numbers, ids, forms); the geometry is checked with the POIs
+    (:func:`ftop_core.planning.problem.check_problem`). Raises ProblemError naming the field.
+    """
+    if message.header.frame_id not in ("", frame_id):
+        raise ProblemError(
+            f"zones: frame_id '{message.header.frame_id[:80]}' is not the planning frame "
+            f"'{frame_id}'")
+    data: dict = {}
+    if message.fence:
+        fence: dict = {"polygon": [[p.x, p.y] for p in message.fence]}
+        for name in ("altitude_min", "altitude_max"):
+            value = float(getattr(message, name))
+            if not math.isnan(value):
+                fence[name] = value
+        data["fence"] = fence
+    if message.keep_out:
+        data["keep_out"] = [
+            {"id": zone.id, "polygon": [[p.x, p.y] for p in zone.polygon]} if zone.polygon
+            else {"id": zone.id, "center": [zone.center.x, zone.center.y],
+                  "radius": zone.radius}
+            for zone in message.keep_out]
+    if data and not math.isnan(float(message.clearance_m)):
+        data["clearance_m"] = float(message.clearance_m)
+    return zones_from_dict(data)
+
+
+def zones_to_msg(zones: ZoneSet | None, *, frame_id: str = "map", stamp_ns: int = 0) -> Zones:
+    """ftop_msgs/Zones of zones (None: an empty message, which removes the zones)."""
+    message = Zones(header=Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id))
+    message.altitude_min = message.altitude_max = message.clearance_m = math.nan
+    if zones is None:
+        return message
+    if zones.fence is not None:
+        message.fence = [Point(x=float(x), y=float(y)) for x, y in zones.fence.polygon]
+        for name in ("altitude_min", "altitude_max"):
+            value = getattr(zones.fence, name)
+            setattr(message, name, math.nan if value is None else float(value))
+    for zone in zones.keep_out:
+        item = KeepOutZone(id=zone.id)
+        if zone.polygon is not None:
+            item.polygon = [Point(x=float(x), y=float(y)) for x, y in zone.polygon]
+        else:
+            assert zone.center is not None and zone.radius is not None
+            item.center = Point(x=float(zone.center[0]), y=float(zone.center[1]))
+            item.radius = float(zone.radius)
+        message.keep_out.append(item)
+    message.clearance_m = float(zones.clearance_m)
+    return message
+
+
+def zone_markers(zones: ZoneSet, header: Header, altitude: float) -> list[Marker]:
+    """RViz markers of zones at the flight altitude (m): namespace ``zones``.
+
+    The fence is a closed blue line strip, a polygon keep-out a closed red line strip, a
+    circle keep-out a translucent red cylinder with, thin and orange, its circle grown by
+    clearance_m (what the planner keeps off).
+    """
+    markers: list[Marker] = []
+    number = 0
+
+    def strip(points: Sequence[tuple[float, float]], colour: ColorRGBA, width: float) -> Marker:
+        nonlocal number
+        marker = Marker(header=header, ns="zones", id=number, type=Marker.LINE_STRIP)
+        number += 1
+        marker.action = Marker.ADD
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = width
+        marker.color = colour
+        marker.points = [Point(x=float(x), y=float(y), z=float(altitude))
+                         for x, y in [*points, points[0]]]
+        return marker
+
+    if zones.fence is not None:
+        markers.append(strip(zones.fence.polygon, ColorRGBA(r=0.2, g=0.4, b=1.0, a=1.0), 0.5))
+    for zone in zones.keep_out:
+        if zone.polygon is not None:
+            markers.append(strip(zone.polygon, ColorRGBA(r=1.0, g=0.1, b=0.1, a=1.0), 0.5))
+            continue
+        assert zone.center is not None and zone.radius is not None
+        marker = Marker(header=header, ns="zones", id=number, type=Marker.CYLINDER)
+        number += 1
+        marker.action = Marker.ADD
+        marker.pose.position = Point(x=float(zone.center[0]), y=float(zone.center[1]),
+                                     z=float(altitude))
+        marker.pose.orientation.w = 1.0
+        marker.scale = Vector3(x=2.0 * zone.radius, y=2.0 * zone.radius, z=1.0)
+        marker.color = ColorRGBA(r=1.0, g=0.1, b=0.1, a=0.6)
+        markers.append(marker)
+        reach = zone.radius + zones.clearance_m
+        ring = [(zone.center[0] + reach * math.cos(a), zone.center[1] + reach * math.sin(a))
+                for a in np.linspace(0.0, 2.0 * math.pi, 48, endpoint=False)]
+        markers.append(strip(ring, ColorRGBA(r=1.0, g=0.6, b=0.0, a=0.8), 0.2))
+    return markers

@@ -11,6 +11,14 @@ Interfaces (relative names, so a namespace per vehicle works; QoS written per to
 - publishes ``trajectory`` (ftop_msgs/Trajectory), ``path`` (nav_msgs/Path), ``markers``
   (visualization_msgs/MarkerArray: POI discs coloured by their bound) and ``status``
   (ftop_msgs/PlannerStatus), all RELIABLE + TRANSIENT_LOCAL, depth 1.
+- subscribes ``zones`` (ftop_msgs/Zones; RELIABLE, VOLATILE, depth 10): geofence and keep-out
+  zones; a message replaces the zones in force (those of problem_file, or of an earlier
+  message; a newer problem_file replaces them with its own) and replans, continuously as for
+  new POIs. Zones are checked with the POIs (a POI disc wholly outside the fence or inside a
+  keep-out is a rejected message, and the zones in force stay). ``markers`` shows them
+  (namespace ``zones``). The transition into the new loop is not planned around zones: one
+  that comes closer than clearance_m to a zone is dropped (the new trajectory then has no
+  transition, and the tracker joins it by its own approach, as ``status`` says).
 - service ``replan`` (std_srvs/Trigger): plan again; answers with the request number.
 
 Parameters: :data:`ftop_ros.planner_settings.PARAMETERS` (``planner_node --help`` lists them).
@@ -68,6 +76,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import rclpy
 
 from ftop_core.stop_signals import stop_on_signals
@@ -75,6 +84,7 @@ from ftop_core.stop_signals import stop_on_signals
 try:
     from ftop_msgs.msg import PlannerStatus, PoiArray, TrackerState, VehicleLimits
     from ftop_msgs.msg import Trajectory as TrajectoryMsg
+    from ftop_msgs.msg import Zones as ZonesMsg
 except ModuleNotFoundError as missing:  # pragma: no cover - a half-built colcon workspace
     raise ModuleNotFoundError(
         f"{missing}: the interface package ftop_msgs (msg_defs/) is not built; in a colcon "
@@ -104,9 +114,10 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ftop_core.errors import PlanCancelled, PlanningError
+from ftop_core.planning.free_space import zone_distance
 from ftop_core.planning.plan import plan
-from ftop_core.planning.planfile import Plan
-from ftop_core.planning.problem import Poi, Problem, ProblemError
+from ftop_core.planning.planfile import Plan, zone_summary
+from ftop_core.planning.problem import Poi, Problem, ProblemError, check_problem
 from ftop_core.planning.region import Limits
 from ftop_core.planning.sorties import sortie_summary
 from ftop_core.planning.transition import (
@@ -116,12 +127,14 @@ from ftop_core.planning.transition import (
     widest_limits,
 )
 from ftop_core.planning.vehicle_limits import cap_limits
+from ftop_core.planning.zones import Zones
 from ftop_ros.conversions import (
     markers_from_plan,
     ns_to_time,
     path_from_trajectory,
     problem_from_poi_array,
     trajectory_to_msg,
+    zones_from_msg,
 )
 from ftop_ros.parameter_service import GuardedParameterService
 from ftop_ros.parameter_sources import overridden_at_startup
@@ -188,6 +201,27 @@ class ConfigurationError(Exception):
     """An invalid parameter or problem_file at start-up: the node stops (exit status 2)."""
 
 
+def _transition_crossing(trajectory: PrefixedTrajectory, problem: Problem) -> str:
+    """Where a transition comes closer to a zone than clearance_m ("" if it does not).
+
+    Dense samples (every clearance / (50 v_max) s) against the zones as given.
+    """
+    zones = problem.zones
+    duration = trajectory.transition_duration
+    if zones is None or duration <= 0.0:
+        return ""
+    step = zones.clearance_m / (50.0 * problem.vehicle.v_max)
+    times = np.append(np.arange(0.0, duration, step), duration)
+    distance, names = zone_distance(trajectory.sample(times).position[:, :2], zones)
+    if not distance.size:
+        return ""
+    k = int(np.argmin(distance.min(axis=0)))
+    closest = float(distance[:, k].min())
+    if closest >= zones.clearance_m * (1.0 - 1e-6):
+        return ""
+    return f"comes {closest:.2f} m from {names[k]} (clearance_m {zones.clearance_m:g} m)"
+
+
 def check_area(pois: Sequence[Poi], half_size: float) -> None:
     """Raise ProblemError if a POI lies outside the square |x|, |y| <= half_size (m)."""
     for poi in pois:
@@ -233,7 +267,8 @@ class _Request:
     """One input, with a snapshot of everything the node knew when it came."""
 
     request_id: int
-    source: str  # "pois", "problem_file", "parameters", "replan", "vehicle_limits", "start-up"
+    source: str  # "pois", "problem_file", "parameters", "replan", "vehicle_limits", "zones",
+    # "tracker", "start-up"
     reason: str
     settings: PlannerSettings
     explicit: frozenset[str]
@@ -241,6 +276,7 @@ class _Request:
     message: PoiArray | None = None  # source "pois"
     path: str | None = None  # source "problem_file" ("" = no file)
     stamp: Time | None = None  # source "pois": the array's header stamp
+    zones: ZonesMsg | None = None  # source "zones"
 
 
 @dataclass(frozen=True)
@@ -298,6 +334,8 @@ class PlannerNode(Node):
         # Worker-owned state (read elsewhere under _state_lock or as one reference).
         self._input: _Input | None = None
         self._file_problem: Problem | None = None
+        self._zones: Zones | None = None  # the zones in force
+        self._zones_origin = ""
         self._active: _Active | None = None
         self._trajectory_count = 0
         self._last_planning_time = 0.0
@@ -311,6 +349,7 @@ class PlannerNode(Node):
                                  LATCHED_QOS)
         self._state_sub = self.create_subscription(TrackerState, "state", self._on_tracker_state,
                                                    LATCHED_QOS)
+        self.create_subscription(ZonesMsg, "zones", self._on_zones, POI_QOS)
         self.create_service(Trigger, "replan", self._on_replan)
         self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -324,6 +363,7 @@ class PlannerNode(Node):
                 raise ConfigurationError(f"problem_file rejected: {error}") from None
             self._file_problem = problem
             self._input = _Input(problem.pois, f"problem_file {path}")
+            self._zones, self._zones_origin = problem.zones, f"problem_file {path}"
         self._worker = threading.Thread(target=self._work, name="ftop-planner")
         self._worker.start()
         if path:
@@ -465,6 +505,12 @@ class PlannerNode(Node):
         self._submit("pois", f"pois: {len(message.pois)} POIs received{note}",
                      message=message, stamp=message.header.stamp)
 
+    def _on_zones(self, message: ZonesMsg) -> None:
+        count = len(message.keep_out)
+        fence = f"a fence of {len(message.fence)} vertices" if message.fence else "no fence"
+        self._submit("zones", f"zones: {fence}, {count} keep-out zones received",
+                     zones=message)
+
     def _on_vehicle_limits(self, message: VehicleLimits) -> None:
         try:
             values = vehicle_limit_values(message.autopilot, message.v_max, message.a_max,
@@ -553,11 +599,12 @@ class PlannerNode(Node):
             return self._request_count
 
     def _submit(self, source: str, reason: str, *, message: PoiArray | None = None,
-                path: str | None = None, stamp: Time | None = None) -> int:
+                path: str | None = None, stamp: Time | None = None,
+                zones: ZonesMsg | None = None) -> int:
         """Queue a request with a snapshot of the current settings (newest wins)."""
         request = _Request(
             self._next_request_id(), source, reason, self._settings, frozenset(self._explicit),
-            self._vehicle_caps(), message=message, path=path, stamp=stamp,
+            self._vehicle_caps(), message=message, path=path, stamp=stamp, zones=zones,
         )
         self.get_logger().info(f"request {request.request_id}: {reason}")
         self._publish_status(PlannerStatus.STATE_PLANNING, request, reason, stage="queued")
@@ -638,6 +685,8 @@ class PlannerNode(Node):
                 if problem is not None:
                     file_id = request.request_id
                     self._input = _Input(problem.pois, f"problem_file {request.path}")
+                    self._zones = problem.zones
+                    self._zones_origin = f"problem_file {request.path}"
             file_problem = self._file_problem
         resolved = resolve_limits(settings, newest.explicit, file_problem, newest.vehicle_limits)
         pois_result: tuple[_Request, tuple[Poi, ...]] | None = None
@@ -663,10 +712,36 @@ class PlannerNode(Node):
             with self._state_lock:
                 request, pois = pois_result
                 self._input = _Input(pois, f"the PoiArray of request {request.request_id}")
+        zones_requests = [r for r in batch if r.source == "zones" and r.request_id > file_id]
+        self._supersede([r for r in batch if r.source == "zones" and r.request_id <= file_id]
+                        + zones_requests[:-1])
+        if zones_requests:
+            self._zones_input(zones_requests[-1], resolved, rejected)
         changed = file_result is not None or pois_result is not None or any(
-            r.source not in ("pois", "problem_file") for r in batch
+            r.source not in ("pois", "problem_file") and r.request_id not in rejected
+            for r in batch
         )
         return changed, rejected, resolved
+
+    def _zones_input(self, request: _Request, resolved: ResolvedLimits,
+                     rejected: set[int]) -> None:
+        """Check a Zones message with the current POIs and put it in force (or reject it)."""
+        assert request.zones is not None
+        try:
+            zones = zones_from_msg(request.zones, frame_id=request.settings.frame_id)
+            with self._state_lock:
+                current = self._input
+            if current is not None and zones is not None:
+                check_problem(Problem(current.pois, resolved.vehicle, resolved.sampling_rate,
+                                      resolved.endurance, zones))
+        except Exception as error:  # noqa: BLE001 - any message is survived and answered
+            rejected.add(request.request_id)
+            kind = "" if isinstance(error, ProblemError) else f"{type(error).__name__}: "
+            self._fail(request, f"rejected Zones: {kind}{_cut(error)}", stage="validating")
+            return
+        with self._state_lock:
+            self._zones = zones
+            self._zones_origin = f"the Zones of request {request.request_id}"
 
     def _supersede(self, requests: Sequence[_Request]) -> None:
         if requests:
@@ -689,9 +764,14 @@ class PlannerNode(Node):
             self._publish_status(PlannerStatus.STATE_IDLE, report, text)
             return
         settings = batch[-1].settings
+        with self._state_lock:
+            zones, zones_origin = self._zones, self._zones_origin
         problem = Problem(current.pois, resolved.vehicle, resolved.sampling_rate,
-                          resolved.endurance)
+                          resolved.endurance, zones)
         what = f"{len(problem.pois)} POIs from {current.origin}"
+        if zones is not None:
+            what += (f" with {len(zones.keep_out)} keep-out zones"
+                     f"{' and a fence' if zones.fence is not None else ''} from {zones_origin}")
         active = self._active
         if (active is not None and all(r.source == "vehicle_limits" for r in batch)
                 and active.problem == problem):
@@ -736,6 +816,8 @@ class PlannerNode(Node):
         active = published
         mission = ("" if result.sorties is None else
                    f"; {sortie_summary(result.sorties)} ({resolved.endurance_source})")
+        if "zones" in result.stats:
+            mission += f"; {zone_summary(result.stats['zones'])}"
         text = (
             f"trajectory {active.trajectory_id}: {what}, loop {result.loop_time:g} s, worst "
             f"bound {result.max_variance:.6g}{mission}, {resolved.summary()}{notes}"
@@ -798,10 +880,17 @@ class PlannerNode(Node):
                         f"the vehicle's limits ({_cut(error, 300)}); the tracker joins by its "
                         "own approach"))
                 else:
-                    start_ns = active.start_ns + round(switch * _NS)
-                    trajectory = transition.trajectory
-                    flown = widest_limits(limits, transition.limits)
-                    join_phase = transition.join_phase
+                    crossing = _transition_crossing(transition.trajectory, problem)
+                    if crossing:
+                        source = TransitionSource(0, (
+                            f"none: the transition from trajectory {active.trajectory_id} "
+                            f"{crossing} (transitions are not planned around zones yet); the "
+                            "tracker joins by its own approach"))
+                    else:
+                        start_ns = active.start_ns + round(switch * _NS)
+                        trajectory = transition.trajectory
+                        flown = widest_limits(limits, transition.limits)
+                        join_phase = transition.join_phase
             message = trajectory_to_msg(
                 trajectory, result, trajectory_id=self._trajectory_count + 1,
                 start_ns=start_ns or 0, stamp_ns=0, frame_id=settings.frame_id,

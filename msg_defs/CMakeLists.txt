@@ -29,6 +29,8 @@ set(ftop_msgs_interfaces
   "msg/PoiValues.msg"
   "msg/TrackerState.msg"
   "msg/TrackingError.msg"
+  "msg/KeepOutZone.msg"
+  "msg/Zones.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

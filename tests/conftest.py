@@ -22,7 +22,7 @@ ROS_MODULES = frozenset({
     "test_demo", "test_estimator_node", "test_interfaces_doc", "test_launcher",
     "test_mavlink_connection", "test_mavlink_endpoints", "test_mavlink_flight",
     "test_mavlink_link_guard", "test_planner_follows_tracker", "test_planner_node",
-    "test_planner_node_fuzz", "test_ros_domains", "test_ros_messages",
+    "test_planner_node_fuzz", "test_planner_zones", "test_ros_domains", "test_ros_messages",
     "test_sitl_differential", "test_sitl_vehicle", "test_sitl_vehicle_commands",
     "test_sitl_vehicle_px4", "test_tracker_node",
 })

@@ -363,3 +363,24 @@ def test_bent_links_are_certified_by_their_convex_cells(layout):
             inside = points[cell.slack(points) >= 0]
             assert inside.shape[0] > 0
             assert _allowed_distance(inside, layout).min() >= clearance * (1 - 1e-9)
+
+
+def test_ftop_plan_reports_the_clearance_and_the_loop_without_zones(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    problem = tmp_path / "circle.yaml"
+    problem.write_text(dump_problem_yaml(problem_from_dict(copy.deepcopy(CIRCLE))))
+    out = tmp_path / "plan.json"
+    ftop = str(Path(sys.executable).parent / "ftop")
+    result = subprocess.run([ftop, "plan", str(problem), "-o", str(out)], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    zones = json.loads(out.read_text())["stats"]["zones"]
+    line = result.stdout.strip()
+    assert f"zones: clearance {zones['clearance_min_m']:.3g} m (clearance_m 2" in line
+    assert f"({zones['loop_time_without_zones_s']:g} s without zones)" in line
+    refused = subprocess.run([ftop, "plan", str(problem), "-o", str(out), "--method",
+                              "constant"], capture_output=True, text=True, timeout=300)
+    assert refused.returncode != 0 and "ignore fence and keep_out zones" in refused.stderr

@@ -39,7 +39,7 @@ uint64 request_id
 
 # Where that request came from: "pois", "problem_file", "parameters", "replan",
 # "vehicle_limits", "tracker" (the tracker refused the published trajectory: replanned once
-# within the limits its state names) or "start-up".
+# within the limits its state names), "zones" (an ftop_msgs/Zones on `zones`) or "start-up".
 string source
 
 # For source "pois": header.stamp of the PoiArray (lets a client match a rejection to its
