@@ -120,7 +120,7 @@ def _check_flown(data, result):
     assert reported == pytest.approx(sampled, abs=clearance / 50)
     # the loop is closed and continuous (no jump at a link around a zone)
     jumps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-    assert jumps.max() <= 10.0 * 0.002 * (1 + 1e-6)
+    assert jumps.max() <= data["vehicle"]["v_max"] * 0.002 * (1 + 1e-6)
     return as_json
 
 
@@ -384,3 +384,57 @@ def test_ftop_plan_reports_the_clearance_and_the_loop_without_zones(tmp_path):
     refused = subprocess.run([ftop, "plan", str(problem), "-o", str(out), "--method",
                               "constant"], capture_output=True, text=True, timeout=300)
     assert refused.returncode != 0 and "ignore fence and keep_out zones" in refused.stderr
+
+
+# An unseen layout (random boxes over a paper scenario at the paper's limits) where a link at
+# its planned speed cannot bend around the zones within a_max: the link is slowed.
+SHARP = """
+sampling: {rate_hz: 1.0}
+vehicle: {v_max: 16.0, a_max: 17.3, altitude: 20.0}
+keep_out:
+  - {id: b0, polygon: [[121.65350981765133, 39.21695421247149],
+                       [126.58708921095133, 39.21695421247149],
+                       [126.58708921095133, 77.1826538694219],
+                       [121.65350981765133, 77.1826538694219]]}
+  - {id: b1, polygon: [[0.394613043944958, 136.56107670987566],
+                       [39.81714510297206, 136.56107670987566],
+                       [39.81714510297206, 149.44034766819013],
+                       [0.394613043944958, 149.44034766819013]]}
+  - {id: b2, polygon: [[12.361191582196234, 65.74200709551322],
+                       [45.43393502249892, 65.74200709551322],
+                       [45.43393502249892, 83.27387373772461],
+                       [12.361191582196234, 83.27387373772461]]}
+clearance_m: 0.7925997086876658
+pois:
+  - {id: p0, position: [122.42368631215625, 121.18932694116766, 20.0], radius: 10.0,
+     process_noise: 0.03012749637532397, measurement_noise: 40.0}
+  - {id: p1, position: [115.43304184196448, 43.98802698414195, 20.0], radius: 10.0,
+     process_noise: 0.5989776523667713, measurement_noise: 40.0}
+  - {id: p2, position: [20.035929503394783, 133.04055145798822, 20.0], radius: 10.0,
+     process_noise: 0.9672952777915866, measurement_noise: 40.0}
+  - {id: p3, position: [89.79291983612325, 10.341997971418964, 20.0], radius: 10.0,
+     process_noise: 0.11733657384331686, measurement_noise: 40.0}
+  - {id: p4, position: [47.21855854160216, 115.77594599506733, 20.0], radius: 10.0,
+     process_noise: 0.2231014949939203, measurement_noise: 40.0}
+  - {id: p5, position: [20.713032704570068, 66.97640614944478, 20.0], radius: 10.0,
+     process_noise: 0.5502283889833729, measurement_noise: 40.0}
+  - {id: p6, position: [115.82084750251454, 74.72276308322658, 20.0], radius: 10.0,
+     process_noise: 0.722327310719796, measurement_noise: 40.0}
+  - {id: p7, position: [137.29967759464313, 79.9846204299177, 20.0], radius: 10.0,
+     process_noise: 0.5527524153948293, measurement_noise: 40.0}
+  - {id: p8, position: [105.82952894070186, 139.05888955028715, 20.0], radius: 10.0,
+     process_noise: 0.5477017956423661, measurement_noise: 40.0}
+"""
+
+
+def test_a_bend_too_sharp_for_its_speed_slows_that_link():
+    layout = yaml.safe_load(SHARP)
+    result = plan(problem_from_dict(copy.deepcopy(layout)),
+                  PlanOptions(workers=1, compare_without_zones=False))
+    _check_flown(layout, result)
+    slowed = [s for s in result.slowdowns if "its link around the zones bends too sharply"
+              in s.reason]
+    assert slowed, [s.reason for s in result.slowdowns]
+    order = list(result.order)
+    for slowdown in slowed:  # the link leaving that POI is flown at the slower speed
+        assert result.link_speeds[order.index(slowdown.poi_id)] == pytest.approx(slowdown.speed)

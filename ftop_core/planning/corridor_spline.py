@@ -35,7 +35,7 @@ from .socp import SocpSolver, SocpStatus, default_settings
 
 __all__ = ["CorridorSpline", "fastest_corridor_spline", "solve_corridor_spline"]
 
-_MAX_INTERVALS = 240
+_MAX_INTERVALS = 400
 
 
 @dataclass(frozen=True)
@@ -233,7 +233,9 @@ def fastest_corridor_spline(path: np.ndarray, cells: list[Cell], speed: float,
     """The shortest-duration link found (to ``rel_tol``), entered and left at ``speed`` m/s.
 
     From the constant-speed time ``length / speed``, durations grow by 25 % until one is
-    feasible, then bisection. Raises ValueError when none up to 40 times that is feasible.
+    feasible, then bisection. Raises ValueError when none up to 8 times that (plus 10 s) is:
+    a longer link does not help a bend too sharp for its entry or exit speed (the caller
+    slows the link).
     """
     length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
     v_in = speed * np.asarray(direction_in, dtype=float)
@@ -255,7 +257,7 @@ def fastest_corridor_spline(path: np.ndarray, cells: list[Cell], speed: float,
     while best is None:
         low = duration
         duration *= 1.25
-        if duration > 40.0 * length / max(speed, 1e-9) + 60.0:
+        if duration > 8.0 * length / max(speed, 1e-9) + 10.0:
             raise ValueError(f"no feasible link around the zones up to {duration:.3g} s "
                              f"(path {length:.3g} m at {speed:.3g} m/s)")
         best = attempt(duration)

@@ -18,7 +18,19 @@ from .free_space import FreeSpace
 from .region import Limits
 from .tour import TourGeometry
 
-__all__ = ["Detours"]
+__all__ = ["Detours", "LinkTooFast"]
+
+
+class LinkTooFast(PlanningError):
+    """Bent link ``link`` (visit order) has no feasible spline at its speed."""
+
+    def __init__(self, link: int, reason: str) -> None:
+        super().__init__(f"link {link} around the zones: {reason}")
+        self.link = link
+        self.reason = reason
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.link, self.reason))
 
 
 class Detours:
@@ -53,7 +65,7 @@ class Detours:
                     line, self.cells[k], speed, self.geometry.exit_direction[k],
                     self.geometry.entry_direction[(k + 1) % n], self.limits, self.knot_spacing)
             except ValueError as error:
-                raise PlanningError(f"link {k} around the zones: {error}") from None
+                raise LinkTooFast(k, str(error)) from None
             self.solves += found.solves
             self.solve_time_s += found.solve_time_s
             self._cache[key] = found

@@ -70,7 +70,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from . import tour as _tour
-from .detours import Detours
+from .detours import Detours, LinkTooFast
 from .free_space import FreeDisc, FreeSpace, zone_distance
 from .gka import GkaInput, GkaResult, greedy_knockdown, optimal_observations
 from .observability import region_intervals, worst_phase_bound
@@ -730,7 +730,18 @@ def _plan_at_speeds(
         regions = _regions(problem, geometry, speeds)
         travel = float(np.sum(geometry.link_length / speeds))
         if detours is not None:
-            travel = detours.travel(speeds)
+            try:
+                travel = detours.travel(speeds)
+            except LinkTooFast as fast:  # a bend too sharp for its speed: slow that link
+                k, speed = fast.link, float(speeds[fast.link])
+                slower = speed * _FALLBACK_STEP
+                if slower < _FALLBACK_FLOOR * vehicle.v_max:
+                    raise PlanningError(f"{fast} (also with the link slowed to "
+                                        f"{speed:.3g} m/s)") from None
+                speeds[k] = slower
+                slowed[k] = (slower, f"its link around the zones bends too sharply for "
+                             f"{speed:.3g} m/s")
+                continue
         most = _max_observations(regions, rate)
         t0 = time.perf_counter()
         report("observations", 0.0)

@@ -578,19 +578,24 @@ def zones_from_dict(data: Mapping[str, Any]) -> Zones | None:
 
 
 def _zones_to_dict(zones: Zones) -> dict[str, Any]:
+    """The YAML structure of zones (plain floats: zones built in code may hold numpy's)."""
+    def xy(points: Sequence[Sequence[float]]) -> list[list[float]]:
+        return [[float(x), float(y)] for x, y in points]
+
     out: dict[str, Any] = {}
     if zones.fence is not None:
-        fence: dict[str, Any] = {"polygon": [list(v) for v in zones.fence.polygon]}
+        fence: dict[str, Any] = {"polygon": xy(zones.fence.polygon)}
         for name in ("altitude_min", "altitude_max"):
             if getattr(zones.fence, name) is not None:
-                fence[name] = getattr(zones.fence, name)
+                fence[name] = float(getattr(zones.fence, name))
         out["fence"] = fence
     if zones.keep_out:
         out["keep_out"] = [
-            {"id": z.id, "polygon": [list(v) for v in z.polygon]} if z.polygon is not None
-            else {"id": z.id, "center": list(z.center or ()), "radius": z.radius}
+            {"id": z.id, "polygon": xy(z.polygon)} if z.polygon is not None
+            else {"id": z.id, "center": [float(c) for c in z.center or ()],
+                  "radius": None if z.radius is None else float(z.radius)}
             for z in zones.keep_out]
-    out["clearance_m"] = zones.clearance_m
+    out["clearance_m"] = float(zones.clearance_m)
     return out
 
 
