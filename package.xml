@@ -17,6 +17,7 @@
   <depend>diagnostic_msgs</depend>
   <depend>visualization_msgs</depend>
   <depend>std_srvs</depend>
+  <depend>sensor_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>ftop_msgs</depend>
   <depend>python3-numpy</depend>

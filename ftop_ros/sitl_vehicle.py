@@ -19,6 +19,11 @@ with one line ``sitl_vehicle: error: ...`` and exit status 2):
 - ``system_id``; ``ready_after_s``: seconds to the position estimate (< 0: flavour default);
   ``autopilot_parameters``: ["WP_SPD=8", ...] set at start.
 - ``frame_id`` (``map``), ``truth_rate_hz`` (50).
+- ``battery_capacity_mah`` (0: a battery that never drains), ``battery_hover_current_a``,
+  ``battery_speed_coefficient``, ``battery_swap_after_s``, ``battery_low_mah`` (0: no
+  failsafe), ``battery_low_action`` (``land`` or ``none``): the simulated battery
+  (:mod:`ftop_core.simulation.battery`); SYS_STATUS and BATTERY_STATUS report it. Each swap and
+  each low-battery failsafe is logged (``battery swapped``, ``battery failsafe``).
 
 Publishes ``true_pose`` (geometry_msgs/PoseStamped, ENU in ``frame_id``, body FLU; RELIABLE,
 VOLATILE, depth 10): the simulated vehicle's real pose, for tests and plots. SIGINT / SIGTERM:
@@ -43,6 +48,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ftop_core.cli.sitl_vehicle import build_vehicle, default_endpoints, parse_assignments
 from ftop_core.mavlink.endpoints import EndpointError, open_endpoint, parse_endpoint
+from ftop_core.simulation.battery import BatteryModel
 from ftop_core.simulation.sitl_runner import VehicleRunner
 from ftop_core.simulation.sitl_vehicle import DEFAULT_HOME, FLAVOURS
 from ftop_core.stop_signals import stop_on_signals
@@ -72,6 +78,20 @@ PARAMETERS: dict[str, tuple[Any, str, Any]] = {
     "autopilot_parameters": ([""], "Autopilot parameters set at start, NAME=VALUE (names of "
                              "the flavour, e.g. WP_SPD=8).", None),
     "frame_id": ("map", "Frame of true_pose (ENU).", None),
+    "battery_capacity_mah": (0.0, "Simulated battery capacity, mAh (0: a battery that never "
+                             "drains).", [FloatingPointRange(from_value=0.0, to_value=1e6,
+                                                             step=0.0)]),
+    "battery_hover_current_a": (15.0, "Current while hovering, A.",
+                                [FloatingPointRange(from_value=0.0, to_value=1000.0,
+                                                    step=0.0)]),
+    "battery_speed_coefficient": (0.01, "Extra current per speed squared, fraction per "
+                                  "(m/s)^2.", [FloatingPointRange(from_value=0.0,
+                                                                  to_value=10.0, step=0.0)]),
+    "battery_swap_after_s": (10.0, "Landed and disarmed this long: a full battery (< 0: "
+                             "never).", None),
+    "battery_low_mah": (0.0, "Low-battery failsafe below this charge left, mAh (0: none).",
+                        [FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)]),
+    "battery_low_action": ("land", "What the low-battery failsafe does: land or none.", None),
     "truth_rate_hz": (50.0, "Rate of true_pose, Hz.",
                       [FloatingPointRange(from_value=1.0, to_value=400.0, step=0.0)]),
 }
@@ -79,6 +99,20 @@ PARAMETERS: dict[str, tuple[Any, str, Any]] = {
 
 class StartupError(Exception):
     """A parameter that makes no vehicle (one-line reason)."""
+
+
+def _battery(value: dict[str, Any]) -> BatteryModel | None:
+    """The battery model of the parameters (None without a capacity)."""
+    capacity = float(value["battery_capacity_mah"])
+    if capacity <= 0:
+        return None
+    return BatteryModel(
+        capacity_mah=capacity, hover_current=float(value["battery_hover_current_a"]),
+        speed_coefficient=float(value["battery_speed_coefficient"]),
+        swap_after_s=float(value["battery_swap_after_s"]),
+        low_mah=float(value["battery_low_mah"]),
+        low_action=str(value["battery_low_action"]),
+    )
 
 
 class SitlVehicleNode(Node):
@@ -124,6 +158,7 @@ class SitlVehicleNode(Node):
                 ready_after=ready_after if ready_after >= 0 else None,
                 parameters=parse_assignments([p for p in value["autopilot_parameters"] if p]),
                 start_time=time.monotonic(),
+                battery=_battery(value),
             )
             endpoints = []
             try:
@@ -140,6 +175,7 @@ class SitlVehicleNode(Node):
         self.failure: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="ftop-sitl-vehicle", daemon=True)
         self._pose_pub = self.create_publisher(PoseStamped, "true_pose", 10)
+        self._battery_events = (0, 0)
         self.create_timer(1.0 / float(value["truth_rate_hz"]), self._publish_truth)
         self._thread.start()
         self.get_logger().info(
@@ -155,6 +191,16 @@ class SitlVehicleNode(Node):
     def _publish_truth(self) -> None:
         with self.runner.lock:
             truth = self.vehicle.truth()
+            battery = self.vehicle.battery
+            events = (battery.swaps, battery.failsafes) if battery is not None else (0, 0)
+            remaining = battery.remaining if battery is not None else 1.0
+        if events != self._battery_events:
+            if events[0] != self._battery_events[0]:
+                self.get_logger().info(f"battery swapped (swap {events[0]})")
+            if events[1] != self._battery_events[1]:
+                self.get_logger().warning(f"battery failsafe (number {events[1]}, "
+                                          f"{remaining:.0%} left)")
+            self._battery_events = events
         message = PoseStamped()
         message.header.stamp = self.get_clock().now().to_msg()
         message.header.frame_id = self.frame_id

@@ -13,7 +13,15 @@ flight state machine, the approach planner). Interfaces (relative names, QoS per
   ATTITUDE; ``setpoint`` (geometry_msgs/PoseStamped: the position and yaw just sent);
   ``tracking_error`` (ftop_msgs/TrackingError) - all RELIABLE, VOLATILE, depth 10;
   ``state`` (ftop_msgs/TrackerState) and ``vehicle_limits`` (ftop_msgs/VehicleLimits), both
-  RELIABLE, TRANSIENT_LOCAL, depth 1 (latched).
+  RELIABLE, TRANSIENT_LOCAL, depth 1 (latched); ``battery`` (sensor_msgs/BatteryState, from
+  SYS_STATUS / BATTERY_STATUS, at each new battery message; RELIABLE, VOLATILE, depth 10).
+- serves ``battery_swapped`` (std_srvs/Trigger): the person at the base says the battery was
+  swapped; a vehicle waiting for the swap (phase awaiting_swap or swap_overdue) takes off.
+
+Sorties (a trajectory with ``has_mission``, ``auto_start`` and ``fly_sorties`` on;
+:mod:`ftop_core.mavlink.sortie`): at each turnaround the vehicle lands at the base, disarms,
+waits for the swap, takes off and rejoins the trajectory, every step on ``state``; it returns
+early when the battery would not last the sortie with the reserve.
 
 The trajectory is stale (the vehicle holds) when no node has published on ``trajectory`` for
 ``stale_timeout_s`` (the planner is gone) or the node clock has not advanced for that long
@@ -57,7 +65,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 
 from ftop_core.mavlink.autopilot import AUTOPILOT_CHOICES
 from ftop_core.mavlink.connection import validate_url
@@ -70,8 +80,9 @@ from ftop_core.mavlink.frames import (
 )
 from ftop_core.mavlink.limits import LIMIT_CHECK_MODES, VehicleLimitValues
 from ftop_core.mavlink.link_guard import LinkGuard, LinkSecurity, load_signing_key
-from ftop_core.mavlink.schedule import ScheduledTrajectory
+from ftop_core.mavlink.schedule import Mission, ScheduledTrajectory
 from ftop_core.mavlink.setpoint import YAW_MODES
+from ftop_core.mavlink.sortie import SortieConfig
 from ftop_core.mavlink.tracker import TickRecord, Tracker
 from ftop_core.planning.region import Limits
 from ftop_core.planning.trajectory import TrajectoryFormatError
@@ -140,6 +151,22 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
                          "without a valid signature dropped and counted on `state`. Empty: an "
                          "unsigned link. The key is never logged; see docs/flying.md.",
                          None, True),
+    "fly_sorties": (True, "With auto_start and a trajectory with sorties (has_mission): land "
+                    "at the base at each turnaround, wait for the battery swap, take off and "
+                    "rejoin; false: hover through the turnarounds.", None, False),
+    "land_tolerance_m": (1.0, "A landing farther than this from the base (horizontal, m) is "
+                         "reported on `state`.", float_range(0.05, 100.0), False),
+    "swap_rise": (0.1, "A battery swap is the state of charge rising by this fraction.",
+                  float_range(0.01, 1.0), False),
+    "swap_timeout_s": (600.0, "Landed and disarmed this long without a swap: stay landed "
+                       "(phase swap_overdue), s.", float_range(1.0, 86400.0), False),
+    "landing_time_s": (0.0, "Time budgeted for the descent on top of the rest of the sortie "
+                       "in the early-return check, s (0: the descent comes out of the reserve, "
+                       "as the planner counts it in the turnaround).", float_range(0.0, 600.0),
+                       False),
+    "battery_capacity_mah": (0.0, "Battery capacity, mAh, for the remaining-time estimate "
+                             "(charge used / capacity is finer than the percentage); 0: from "
+                             "the percentage.", float_range(0.0, 1e6), False),
     "vehicle_system_id": (0, "MAVLink system id of the vehicle to fly; messages of other "
                           "systems are ignored and counted on `state`. 0: the first flight "
                           "controller heard.", integer_range(0, 255), True),
@@ -196,6 +223,14 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         yaw_mode=values["yaw_mode"],
         setpoint_period=1.0 / float(values["setpoint_rate_hz"]),
         setpoint_lead=float(values["setpoint_lead_s"]),
+        sorties=SortieConfig(
+            enabled=bool(values["fly_sorties"]),
+            land_tolerance=float(values["land_tolerance_m"]),
+            swap_rise=float(values["swap_rise"]),
+            swap_timeout=float(values["swap_timeout_s"]),
+            landing_time_s=float(values["landing_time_s"]),
+            capacity_mah=float(values["battery_capacity_mah"]),
+        ),
     )
     return TrackerSettings(
         mavlink_url=values["mavlink_url"],
@@ -235,6 +270,9 @@ class TrackerNode(Node):
         self._error_pub = self.create_publisher(TrackingError, "tracking_error", STREAM_QOS)
         self._state_pub = self.create_publisher(TrackerState, "state", LATCHED_QOS)
         self._limits_pub = self.create_publisher(VehicleLimits, "vehicle_limits", LATCHED_QOS)
+        self._battery_pub = self.create_publisher(BatteryState, "battery", STREAM_QOS)
+        self._battery_time: float | None = None
+        self._swap_service = self.create_service(Trigger, "battery_swapped", self._on_swapped)
         self._trajectory_sub = self.create_subscription(
             TrajectoryMsg, "trajectory", self._on_trajectory, TRAJECTORY_QOS)
         self._records_ready = self.create_guard_condition(self._publish_records)
@@ -324,7 +362,7 @@ class TrackerNode(Node):
                                   float(message.j_max) or None)
             entry = ScheduledTrajectory.create(
                 message.trajectory_id, time_to_ns(message.start_stamp) * 1e-9, trajectory,
-                declared=declared, received_time=self._now(),
+                declared=declared, received_time=self._now(), mission=_mission(message),
             )
         except (TrajectoryFormatError, ValueError, TypeError) as error:
             self._reject(message, str(error))
@@ -336,6 +374,19 @@ class TrackerNode(Node):
             f"{entry.start_time:.3f} s, reaches {entry.usage.speed:.2f} m/s, "
             f"{entry.usage.acceleration:.2f} m/s^2, {entry.usage.jerk:.2f} m/s^3"
         )
+
+    def _on_swapped(self, request: Trigger.Request,
+                    response: Trigger.Response) -> Trigger.Response:
+        del request
+        latest = self.tracker.latest()
+        phase = latest.status.phase if latest is not None else ""
+        self.tracker.report_swap()
+        response.success = phase in ("awaiting_swap", "swap_overdue")
+        response.message = ("battery swap noted: taking off" if response.success else
+                            f"battery swap noted, but the vehicle is not waiting for one "
+                            f"(phase {phase or 'unknown'})")
+        self.get_logger().info(f"battery_swapped: {response.message}")
+        return response
 
     def _reject(self, message: TrajectoryMsg, reason: str) -> None:
         text = f"trajectory {message.trajectory_id} rejected: {reason}"
@@ -397,6 +448,7 @@ class TrackerNode(Node):
             self._last_position_time = telemetry.position_time
             self._publish_pose(record)
         self._publish_state(record, status)
+        self._publish_battery(record)
         limits = status.vehicle_limits
         if limits is not None and limits is not self._limits_published:
             self._limits_published = limits
@@ -431,10 +483,35 @@ class TrackerNode(Node):
         self._pose_pub.publish(pose)
         self._odom_pub.publish(odom)
 
+    def _publish_battery(self, record: TickRecord) -> None:
+        battery = record.telemetry.battery
+        if battery is None or battery.time == self._battery_time:
+            return
+        self._battery_time = battery.time
+        message = BatteryState(header=self._header(record.time))
+        message.header.frame_id = "base_link"
+        message.voltage = float(battery.voltage)
+        message.current = -float(battery.current)  # BatteryState: negative when discharging
+        message.percentage = float(battery.remaining)
+        message.charge = math.nan
+        message.capacity = math.nan
+        message.design_capacity = math.nan
+        capacity = self.settings.flight.sorties.capacity_mah
+        if capacity > 0:
+            message.design_capacity = message.capacity = capacity / 1000.0  # Ah
+            if math.isfinite(battery.consumed_mah):
+                message.charge = max(0.0, capacity - battery.consumed_mah) / 1000.0
+        message.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
+        message.power_supply_health = BatteryState.POWER_SUPPLY_HEALTH_UNKNOWN
+        message.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_UNKNOWN
+        message.present = True
+        self._battery_pub.publish(message)
+
     def _publish_state(self, record: TickRecord, status: TrackerStatus) -> None:
         security = record.telemetry.security or LinkSecurity(signed=False)
         self._log_security(security, status.link_up)
         key = (status.phase, status.message, status.link_up, status.mode, status.armed,
+               status.sortie, status.swaps,
                status.trajectory_id, status.last_error, status.last_command,
                status.refused_trajectory_id,
                security.signed, security.dropped_unsigned_or_bad > 0, security.other_senders > 0)
@@ -475,6 +552,7 @@ class TrackerNode(Node):
         state.vehicle_system_id = int(record.telemetry.system_id or 0)
         state.vehicle_address = security.vehicle_address
         state.link_security = security.diagnosis(status.link_up)
+        _fill_battery(state, status)
         self._state_pub.publish(state)
 
     def _log_security(self, security: LinkSecurity, link_up: bool) -> None:
@@ -505,6 +583,45 @@ class TrackerNode(Node):
         """Stop the MAVLink thread, then the node."""
         self.tracker.stop()
         super().destroy_node()
+
+
+def _mission(message: TrajectoryMsg) -> Mission | None:
+    """The sorties block of a trajectory message (None without has_mission)."""
+    if not message.has_mission:
+        return None
+    if not (message.turnaround_duration > 0 and 0 <= message.turnaround_start < message.period):
+        raise ValueError(f"mission: turnaround [{message.turnaround_start}, +"
+                         f"{message.turnaround_duration}) s does not fit the period "
+                         f"{message.period} s")
+    base, hover = message.base_position, message.hover_position
+    return Mission(
+        base=np.array([base.x, base.y, base.z], dtype=float),
+        hover=np.array([hover.x, hover.y, hover.z], dtype=float),
+        turnaround_start=float(message.turnaround_start),
+        turnaround_duration=float(message.turnaround_duration),
+        sortie_time=float(message.sortie_time),
+        endurance_s=float(message.endurance_s),
+        reserve=float(message.reserve),
+    )
+
+
+def _fill_battery(state: TrackerState, status: TrackerStatus) -> None:
+    """The battery and sortie fields of a TrackerState."""
+    battery, estimate = status.battery, status.endurance
+    state.battery_known = battery is not None
+    state.battery_voltage = battery.voltage if battery else math.nan
+    state.battery_current = battery.current if battery else math.nan
+    state.battery_remaining = battery.remaining if battery else math.nan
+    state.battery_consumed_mah = battery.consumed_mah if battery else math.nan
+    state.battery_rate = estimate.rate if estimate else math.nan
+    state.battery_flight_time = estimate.flight_time if estimate else math.nan
+    state.battery_usable_time = estimate.usable_time if estimate else math.nan
+    state.battery_rate_measured = bool(estimate and estimate.measured)
+    state.sortie = int(status.sortie)
+    state.swaps = int(status.swaps)
+    state.early_returns = int(status.early_returns)
+    state.schedule_shift = float(status.schedule_shift)
+    state.landing_error = float(status.landing_error)
 
 
 def main(args: list[str] | None = None) -> None:

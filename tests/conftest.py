@@ -17,10 +17,12 @@ settings.register_profile("mutation", derandomize=True, database=None, deadline=
 
 # Lanes of tests/run_lanes.sh (make test runs them concurrently): the real-autopilot flights,
 # the other tests that run nodes or MAVLink peers in real time, and (unmarked) pure computation.
-SITL_MODULES = frozenset({"test_signing_sitl", "test_system_sitl", "test_tracker_sitl"})
+SITL_MODULES = frozenset({"test_signing_sitl", "test_sorties_flight", "test_system_sitl",
+                          "test_tracker_sitl"})
 ROS_MODULES = frozenset({
     "test_demo", "test_estimator_node", "test_interfaces_doc", "test_launcher",
-    "test_mavlink_connection", "test_mavlink_endpoints", "test_mavlink_flight",
+    "test_mavlink_battery", "test_mavlink_connection", "test_mavlink_endpoints",
+    "test_mavlink_flight",
     "test_mavlink_link_guard", "test_planner_follows_tracker", "test_planner_node",
     "test_planner_node_fuzz", "test_ros_domains", "test_ros_messages",
     "test_sitl_differential", "test_sitl_vehicle", "test_sitl_vehicle_commands",

@@ -66,7 +66,8 @@ def build_vehicle(flavour: str, *, home: tuple[float, float, float] | None = Non
                   initial_position: tuple[float, float] = (0.0, 0.0),
                   initial_yaw: float = math.pi / 2,
                   system_id: int = 1, ready_after: float | None = None,
-                  parameters: dict[str, float] | None = None, start_time: float = 0.0) -> Any:
+                  parameters: dict[str, float] | None = None, start_time: float = 0.0,
+                  battery: Any = None) -> Any:
     """A :class:`SitlVehicle` from plain settings (ValueError with a one-line reason)."""
     from ..simulation.autopilot import StartupTiming
     from ..simulation.sitl_vehicle import DEFAULT_HOME, SitlVehicle, VehicleConfig
@@ -78,7 +79,7 @@ def build_vehicle(flavour: str, *, home: tuple[float, float, float] | None = Non
     config = VehicleConfig(flavour=flavour, system_id=system_id,
                            home=tuple(home) if home is not None else DEFAULT_HOME,
                            initial_position=tuple(initial_position), initial_yaw=initial_yaw,
-                           timing=timing, parameters=dict(parameters or {}))
+                           timing=timing, parameters=dict(parameters or {}), battery=battery)
     return SitlVehicle(config, start_time=start_time)
 
 

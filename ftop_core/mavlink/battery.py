@@ -113,7 +113,8 @@ class EnduranceEstimate:
             consumption measured and no prior).
         usable_time: flight time left until only ``reserve`` is left, s (may be < 0).
         samples: samples since take-off the rate is fitted to.
-        measured: the rate comes from this flight (False: the prior alone).
+        measured: the rate comes from this flight, samples spanning at least ``min_span_s``
+            (False: the prior alone, or too few samples to act on).
     """
 
     remaining: float
@@ -137,11 +138,13 @@ class EnduranceEstimator:
         prior_weight_s: the prior counts as this many seconds of flight in the blend
             ``rate = (w * prior + span * fitted) / (w + span)``.
         window_s: the fit uses the samples of the last ``window_s`` s of this flight.
+        min_span_s: the rate counts as measured (``EnduranceEstimate.measured``) once the
+            samples span this long.
     """
 
     def __init__(self, *, endurance_s: float = 0.0, reserve: float = 0.0,
                  capacity_mah: float = 0.0, prior_weight_s: float = 30.0,
-                 window_s: float = 300.0) -> None:
+                 window_s: float = 300.0, min_span_s: float = 10.0) -> None:
         if not (0.0 <= reserve < 1.0):
             raise ValueError(f"reserve must be in [0, 1), got {reserve}")
         self.endurance_s = float(endurance_s)
@@ -149,6 +152,7 @@ class EnduranceEstimator:
         self.capacity_mah = float(capacity_mah)
         self.prior_weight_s = float(prior_weight_s)
         self.window_s = float(window_s)
+        self.min_span_s = float(min_span_s)
         self._samples: deque[tuple[float, float]] = deque()
         self._remaining = math.nan
 
@@ -205,13 +209,14 @@ class EnduranceEstimator:
         else:
             rate = prior
         remaining = self._remaining
+        measured = math.isfinite(fitted) and span >= self.min_span_s
         if not math.isfinite(remaining) or not math.isfinite(rate):
             return EnduranceEstimate(remaining, rate, math.inf, math.inf, len(self._samples),
-                                     math.isfinite(fitted))
+                                     measured)
         if rate <= 0.0:
             flight = usable = math.inf
         else:
             flight = remaining / rate
             usable = (remaining - self.reserve) / rate
         return EnduranceEstimate(remaining, rate, flight, usable, len(self._samples),
-                                 math.isfinite(fitted))
+                                 measured)

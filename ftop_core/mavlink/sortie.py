@@ -51,6 +51,8 @@ __all__ = ["SORTIE_PHASES", "Mission", "SortieConfig", "SortieFlight", "turnarou
 
 #: Phases of ``state`` while a sortie ends or the vehicle waits at the base.
 SORTIE_PHASES = ("returning", "landing", "landed", "awaiting_swap", "swap_overdue")
+#: A turnaround window counts as entered while tracking up to this long after its start, s.
+_ENTERED_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,9 @@ class SortieConfig:
         swap_timeout: s from disarming to giving up the swap (stays landed and disarmed).
         disarm_after_s: landed and still armed this long: disarm.
         landing_timeout: s from the landing mode to touching down before it is reported.
-        landing_time_s: time a landing from the hover point takes (early-return budget).
+        landing_time_s: time budgeted for the descent on top of the rest of the sortie in the
+            early-return check, s (0: the descent comes out of the reserve, as the planner
+            counts it in the turnaround, not in ``sortie_time <= endurance (1 - reserve)``).
         capacity_mah: battery capacity for the estimator (0: use the percentage).
         rejoin_margin_s: the take-off reaches the hover point this long before it rejoins.
     """
@@ -75,13 +79,16 @@ class SortieConfig:
     swap_timeout: float = 600.0
     disarm_after_s: float = 5.0
     landing_timeout: float = 120.0
-    landing_time_s: float = 30.0
+    landing_time_s: float = 0.0
     capacity_mah: float = 0.0
     rejoin_margin_s: float = 3.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.landing_time_s) and self.landing_time_s >= 0):
+            raise ValueError(f"landing_time_s must be finite and >= 0, got "
+                             f"{self.landing_time_s}")
         for name in ("land_tolerance", "swap_rise", "swap_timeout", "disarm_after_s",
-                     "landing_timeout", "landing_time_s", "rejoin_margin_s"):
+                     "landing_timeout", "rejoin_margin_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -197,7 +204,9 @@ class SortieFlight:
         window = turnaround_window(flown, now)
         if window is not None:
             key = (flown.sequence, window[0])
-            if key != self._handled:
+            # only a window entered while tracking ends the sortie: a vehicle that joined in
+            # the middle of one (the first take-off) hovers to its end, as the plan does
+            if key != self._handled and now - window[1] <= _ENTERED_S:
                 self._handled = key
                 self._window_end = window[2]
                 self._start_landing(controller, now, flown, step)
@@ -280,6 +289,10 @@ class SortieFlight:
                 error = vehicle.position[:2] - mission.base[:2]
                 self.landing_error = float(math.hypot(error[0], error[1]))
                 self._lowest = math.nan
+                self._message = (f"landed {self.landing_error:.2f} m from the base (sortie "
+                                 f"{self.sorties} ended)")
+                controller.phase, controller._message = self.phase, self._message
+                return  # one step in `landed`, on `state` even if the autopilot disarmed
             elif now - self._since > config.landing_timeout:
                 self._message = (f"landing: not on the ground after {config.landing_timeout:g}"
                                  " s")

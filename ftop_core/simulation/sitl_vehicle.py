@@ -49,6 +49,7 @@ from .autopilot import (
     VehicleView,
     make_autopilot,
 )
+from .battery import BatteryModel, SimulatedBattery
 from .parameters import PARAM_TYPE_REAL32
 from .quadrotor import PAPER_QUADROTOR, ControllerGains, QuadrotorBatch
 from .sitl_defaults import DEFAULT_HOME, FLAVOURS
@@ -78,13 +79,14 @@ MSG_LOCAL_POSITION_NED = 32
 MSG_GLOBAL_POSITION_INT = 33
 MSG_VFR_HUD = 74
 MSG_POSITION_TARGET_LOCAL_NED = 85
+MSG_BATTERY_STATUS = 147
 MSG_AUTOPILOT_VERSION = 148
 MSG_HOME_POSITION = 242
 MSG_EXTENDED_SYS_STATE = 245
 STREAMABLE = (MSG_HEARTBEAT, MSG_SYS_STATUS, MSG_GPS_RAW_INT, MSG_ATTITUDE,
               MSG_ATTITUDE_QUATERNION, MSG_LOCAL_POSITION_NED, MSG_GLOBAL_POSITION_INT,
               MSG_VFR_HUD, MSG_POSITION_TARGET_LOCAL_NED, MSG_HOME_POSITION,
-              MSG_EXTENDED_SYS_STATE)
+              MSG_EXTENDED_SYS_STATE, MSG_BATTERY_STATUS)
 #: Default stream rates (Hz) of a new link. ArduCopter SITL sends only HEARTBEAT until asked;
 #: PX4 SITL's onboard link streams a lot by itself (rates here are lower than PX4's).
 DEFAULT_RATES = {
@@ -122,6 +124,8 @@ class VehicleConfig:
         drag_coefficient: quadratic drag c in ``-c |v| v``, 1/m; None for the flavour's
             airframe (ArduCopter SITL: 0.05, top speed ~10.5 m/s at 30 deg; PX4 SIH: 0.1,
             ~9.9 m/s at 45 deg, both measured).
+        battery: a simulated battery (:mod:`.battery`: capacity, draw, swap, low failsafe);
+            None: a battery that never drains (SYS_STATUS says 100 %, no BATTERY_STATUS).
     """
 
     flavour: str = "ardupilot"
@@ -134,6 +138,7 @@ class VehicleConfig:
     parameters: Mapping[str, float] = field(default_factory=dict)
     physics_step: float = 0.005
     drag_coefficient: float | None = None
+    battery: BatteryModel | None = None
 
     def __post_init__(self) -> None:
         if self.flavour not in FLAVOURS:
@@ -231,6 +236,7 @@ class SitlVehicle:
         self.on_ground = True
         self.links: dict[Any, _LinkStreams] = {}
         self._encoder = mavlink2.MAVLink(None, srcSystem=c.system_id, srcComponent=c.component_id)
+        self.battery = SimulatedBattery(c.battery) if c.battery is not None else None
 
     # -- links -----------------------------------------------------------------------------
     def add_link(self, link: Any) -> None:
@@ -284,6 +290,8 @@ class SitlVehicle:
     def _step(self, dt: float) -> None:
         view = self.view()
         demand = self.autopilot.step(self.time, dt, view)
+        if self.battery is not None:
+            self._drain(dt, demand, view)
         quad = self.quad
         c = self._drag
         if demand.motors == Motors.FLY and demand.desired is not None:
@@ -321,6 +329,19 @@ class SitlVehicle:
         self._steps += 1
         if self._steps % 2000 == 0:  # keep R on SO(3) over long flights
             quad.reorthonormalise()
+
+    def _drain(self, dt: float, demand: Any, view: VehicleView) -> None:
+        battery = self.battery
+        assert battery is not None
+        flying = demand.motors == Motors.FLY and not self.on_ground
+        low = battery.step(dt, armed=self.autopilot.armed, flying=flying,
+                           on_ground=self.on_ground,
+                           speed=float(np.linalg.norm(self.quad.velocity[0])))
+        if low:
+            self.autopilot.say(2, f"Battery 1 is low {battery.voltage:.2f}V used "
+                               f"{battery.used_mah:.0f} mAh")
+            if battery.model.low_action == "land":
+                self.autopilot.command(21, (0.0,) * 7, self.time, view)  # MAV_CMD_NAV_LAND
 
     def _rest_on_ground(self) -> None:
         quad = self.quad
@@ -525,8 +546,23 @@ class SitlVehicle:
         # the sensor bits the real ArduCopter SITL reports (before / after the estimate)
         ready = self.autopilot.ready(now)
         enabled = 1398930479 if ready else 1382153263
+        voltage, current, remaining = 12600, 0, 100
+        if self.battery is not None:
+            voltage = int(round(self.battery.voltage * 1000.0))
+            current = int(round(self.battery.current * 100.0))
+            remaining = int(math.floor(self.battery.remaining * 100.0))
         return mavlink2.MAVLink_sys_status_message(
-            1399979055, enabled, 1198652463, 0, 12600, 0, 100, 0, 0, 0, 0, 0, 0)
+            1399979055, enabled, 1198652463, 0, voltage, current, remaining, 0, 0, 0, 0, 0, 0)
+
+    def _battery_status(self, now: float) -> Any | None:
+        battery = self.battery
+        if battery is None:
+            return None
+        cell = int(round(battery.voltage * 1000.0 / 3.0))
+        return mavlink2.MAVLink_battery_status_message(
+            0, 0, 1, 32767, [cell] * 3 + [65535] * 7, int(round(battery.current * 100.0)),
+            int(round(battery.used_mah)), int(round(battery.energy_j / 100.0)),
+            int(math.floor(battery.remaining * 100.0)))
 
     def _attitude(self, now: float) -> Any:
         roll, pitch, yaw, p, q, r, _ = self._attitude_ned()
@@ -646,4 +682,5 @@ _BUILDERS = {
     MSG_AUTOPILOT_VERSION: SitlVehicle._autopilot_version,
     MSG_HOME_POSITION: SitlVehicle._home_position,
     MSG_EXTENDED_SYS_STATE: SitlVehicle._extended_sys_state,
+    MSG_BATTERY_STATUS: SitlVehicle._battery_status,
 }

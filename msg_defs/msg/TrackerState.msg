@@ -10,6 +10,16 @@ uint8 PHASE_REFUSED = 5     # the trajectory exceeds the autopilot's limits (see
 uint8 PHASE_PILOT = 6       # the mode was changed by someone else: the tracker stopped
                             # commanding and never requests the mode again
 uint8 PHASE_EXITING = 7     # the on_exit action (hold or land) is running
+# Sorties (a trajectory with has_mission, auto_start on): the end of a sortie and the base.
+uint8 PHASE_RETURNING = 8   # leaving the trajectory early (the battery would not last the
+                            # sortie with the reserve): an approach onto the hover point
+uint8 PHASE_LANDING = 9     # the autopilot's landing mode descends onto the base
+uint8 PHASE_LANDED = 10     # on the ground at the base, waiting for the vehicle to disarm
+uint8 PHASE_AWAITING_SWAP = 11  # landed and disarmed: waiting for a fresh battery (the charge
+                            # rising, or the battery_swapped service)
+uint8 PHASE_SWAP_OVERDUE = 12   # no swap within the time limit: stays landed and disarmed
+                            # (the battery_swapped service resumes); after a swap the phases
+                            # are taking_off, then joining (the rejoin), then tracking
 
 # stamp: time of this state (node clock); frame_id: the tracker's frame_id.
 std_msgs/Header header
@@ -28,7 +38,7 @@ uint32 custom_mode
 bool armed
 
 # One of the PHASE_ constants, and its name (waiting, taking_off, joining, tracking, holding,
-# refused, pilot, exiting).
+# refused, pilot, exiting, returning, landing, landed, awaiting_swap, swap_overdue).
 uint8 phase
 string phase_name
 
@@ -83,3 +93,29 @@ string vehicle_address
 # (e.g. "signed; ignored 12 unsigned; last: COMMAND_LONG from system 1 component 1 at
 # 127.0.0.1:40311: unsigned").
 string link_security
+
+# ---- The battery (SYS_STATUS, BATTERY_STATUS; ftop_core/mavlink/battery.py) and the sorties
+# ---- (ftop_core/mavlink/sortie.py). NaN: not known.
+# false until the vehicle sent SYS_STATUS or BATTERY_STATUS.
+bool battery_known
+# Voltage V, current A (positive: discharging), state of charge (fraction 0..1), charge used
+# since the autopilot started or its monitor was reset (mAh).
+float64 battery_voltage
+float64 battery_current
+float64 battery_remaining
+float64 battery_consumed_mah
+# The tracker's estimate from this flight's consumption: the rate (fraction of a full battery
+# per s), the flight time until empty and until only the mission's reserve is left (s);
+# battery_rate_measured false: the rate is the planned endurance's alone.
+float64 battery_rate
+float64 battery_flight_time
+float64 battery_usable_time
+bool battery_rate_measured
+# Sortie being flown or waited for (1: the first; 0: no mission), battery swaps so far, early
+# returns so far, the total delay the schedule was shifted by after late swaps (s), and the
+# horizontal distance of the last landing to the base (m).
+uint32 sortie
+uint32 swaps
+uint32 early_returns
+float64 schedule_shift
+float64 landing_error
