@@ -34,6 +34,21 @@ Link speeds (where this differs from the paper, which flies every link at v_max)
   1 % of v_max; the plan reports each such POI, the speed and why (``Plan.slowdowns``).
 
 The loop starts (t = 0) at the entry point of the first region of the visit order.
+
+Zones (a problem with ``fence`` / ``keep_out``, :mod:`ftop_core.planning.zones`; without them
+nothing here changes, bit for bit):
+
+- every region is flown in its largest free disc (:meth:`.free_space.FreeSpace.free_disc`: the
+  whole disc when no zone comes within ``clearance_m`` of it), so the region SOCP's own disc
+  constraint keeps it clear; the bound still counts the whole observation disc;
+- the tour is over the shortest free paths between those discs (visibility graph of the
+  inflated zones, :func:`.tour.visit_order_matrix`), and each link follows its path
+  (:func:`.tour.path_tour_geometry`): straight links as before, bent ones as B-splines whose
+  Bezier points are kept in a convex cell per path edge (:mod:`.detours`, :mod:`.corridor`,
+  :mod:`.corridor_spline`), at the link's speed at both ends;
+- the loop is then sampled densely against the zones as given (:func:`_zone_report`), and
+  ``stats["zones"]`` reports the smallest clearance and the loop time of the same problem
+  planned without zones.
 """
 
 from __future__ import annotations
@@ -55,6 +70,8 @@ import numpy as np
 
 from ..errors import PlanningError
 from . import tour as _tour
+from .detours import Detours, LinkTooFast
+from .free_space import FreeDisc, FreeSpace, zone_distance
 from .gka import GkaInput, GkaResult, greedy_knockdown, optimal_observations
 from .observability import region_intervals, worst_phase_bound
 from .planfile import Plan, Slowdown
@@ -79,13 +96,14 @@ from .region import (
     transplant,
 )
 from .sorties import plan_sorties
-from .tour import TourGeometry, tour_geometry, visit_order
+from .tour import TourGeometry, path_tour_geometry, tour_geometry, visit_order, visit_order_matrix
 from .trajectory import LineSegment, SplineSegment, Trajectory
 
 __all__ = ["PlanOptions", "ProgressCallback", "plan", "tour_regions", "turn_speeds"]
 
 #: ``progress(stage, fraction)``: called by :func:`plan` as it works, with the stage name
-#: ("tour", "observations", "regions", "stretch", "bound") and the fraction of that stage done,
+#: ("tour", "observations", "regions", "stretch", "bound"; "sorties" and "zones" when the
+#: problem has them) and the fraction of that stage done,
 #: in [0, 1] (a stage can run more than once, e.g. once per outer iteration). It is called at
 #: least every few tens of milliseconds of planning, also inside long stages and while worker
 #: processes search regions. It may raise (e.g. :class:`ftop_core.errors.PlanCancelled`) to stop
@@ -127,6 +145,8 @@ class PlanOptions:
         workers: processes for the region searches. None (default): all cores (at most 4),
             but only when the calling process has a single thread (fork is then safe);
             1: in this process.
+        compare_without_zones: with zones, also plan the problem without them and report
+            its loop time (``stats["zones"]["loop_time_without_zones_s"]``).
         visit_order: the visit order to fly (indices of the problem's POIs, each once)
             instead of the tour heuristic's (a fleet's partition gives each vehicle the tour
             its separation was checked on); None: the heuristic's.
@@ -141,6 +161,7 @@ class PlanOptions:
     turn_speed_factor: float | None = 1.3
     fallback_fractions: tuple[float, ...] = (0.75, 0.5, 0.35, 0.25)
     workers: int | None = None
+    compare_without_zones: bool = True
     visit_order: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
@@ -600,6 +621,7 @@ def _snap_loop(
 def _build_trajectory(
     problem: Problem, geometry: TourGeometry, regions: list[Region],
     solutions: list[RegionSolution], period: float, speeds: np.ndarray,
+    detours: Detours | None = None,
 ) -> Trajectory:
     altitude = problem.vehicle.altitude
     segments: list[LineSegment | SplineSegment] = []
@@ -626,6 +648,13 @@ def _build_trajectory(
         else:
             segments.append(spline(solution, clock, poi_id))
             clock += solution.duration
+        if detours is not None and geometry.links[k] is not None:
+            bent = detours.spline(k, float(speeds[k]))
+            points = np.column_stack([bent.control_points,
+                                      np.full(bent.control_points.shape[0], altitude)])
+            segments.append(SplineSegment(clock, bent.duration, bent.dt, points))
+            clock += bent.duration
+            continue
         link = float(geometry.link_length[k]) / float(speeds[k])
         if link > 0:
             start = np.array([*geometry.exit[k], altitude])
@@ -676,7 +705,7 @@ def _max_observations(regions: list[Region], rate: float) -> np.ndarray:
 def _plan_at_speeds(
     problem: Problem, options: PlanOptions, geometry: TourGeometry, speeds: np.ndarray,
     pool: _Pool, report: ProgressCallback, chosen: dict[int, tuple[float, str]] | None = None,
-    give_up: float = math.inf,
+    give_up: float = math.inf, detours: Detours | None = None,
 ) -> Plan:
     """One f-TOP plan with link k flown at ``speeds[k]`` m/s (slowed per link where needed).
 
@@ -704,6 +733,19 @@ def _plan_at_speeds(
     while True:
         regions = _regions(problem, geometry, speeds)
         travel = float(np.sum(geometry.link_length / speeds))
+        if detours is not None:
+            try:
+                travel = detours.travel(speeds)
+            except LinkTooFast as fast:  # a bend too sharp for its speed: slow that link
+                k, speed = fast.link, float(speeds[fast.link])
+                slower = speed * _FALLBACK_STEP
+                if slower < _FALLBACK_FLOOR * vehicle.v_max:
+                    raise PlanningError(f"{fast} (also with the link slowed to "
+                                        f"{speed:.3g} m/s)") from None
+                speeds[k] = slower
+                slowed[k] = (slower, f"its link around the zones bends too sharply for "
+                             f"{speed:.3g} m/s")
+                continue
         most = _max_observations(regions, rate)
         t0 = time.perf_counter()
         report("observations", 0.0)
@@ -756,11 +798,15 @@ def _plan_at_speeds(
 
     solutions, samples, snap = _snap_loop(solver, regions, solutions, travel, rate)
     period = samples / rate
-    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speeds)
+    trajectory = _build_trajectory(problem, geometry, regions, solutions, period, speeds,
+                                   detours)
+    discs = (geometry.centres, geometry.radii)
+    if detours is not None:  # observation discs, not the free discs flown in
+        discs = (problem.centres_xy[order], problem.radii[order])
 
     t0 = time.perf_counter()
     report("bound", 0.0)
-    intervals = region_intervals(trajectory, geometry.centres, geometry.radii,
+    intervals = region_intervals(trajectory, *discs,
                                  progress=lambda f: report("bound", 0.5 * f))
     peaks_visit, observed_visit = worst_phase_bound(
         intervals, w, v, rate, samples, progress=lambda f: report("bound", 0.5 + 0.5 * f))
@@ -883,17 +929,24 @@ def plan(
             report("tour", fraction)
 
         tour_progress(0.0)
-        if options.visit_order is not None:
-            order = np.array(options.visit_order, dtype=np.intp)
-            if sorted(order.tolist()) != list(range(len(problem.pois))):
-                raise PlanningError("PlanOptions.visit_order: not an order of the problem's "
-                                    f"{len(problem.pois)} POIs")
+        detours: Detours | None = None
+        if problem.zones is None:
+            if options.visit_order is not None:
+                order = np.array(options.visit_order, dtype=np.intp)
+                if sorted(order.tolist()) != list(range(len(problem.pois))):
+                    raise PlanningError("PlanOptions.visit_order: not an order of the problem's "
+                                        f"{len(problem.pois)} POIs")
+            else:
+                order = visit_order(
+                    problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
+                    map_parts=_tour_parts_in(pool, len(problem.pois),
+                                             lambda: report("tour", tour_done[0])))
+            geometry = tour_geometry(problem.centres_xy, problem.radii, order)
         else:
-            order = visit_order(
-                problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
-                map_parts=_tour_parts_in(pool, len(problem.pois),
-                                         lambda: report("tour", tour_done[0])))
-        geometry = tour_geometry(problem.centres_xy, problem.radii, order)
+            if options.visit_order is not None:
+                raise PlanningError("PlanOptions.visit_order: not supported with zones (the "
+                                    "tour follows the free paths)")
+            geometry, detours, free_discs = _zoned_tour(problem, options)
         report("tour", 1.0)
         tour_time = time.perf_counter() - started
         best: Plan | None = None
@@ -905,7 +958,7 @@ def plan(
                 give_up = _GIVE_UP * float(best.stats["unstretched_loop_time"])
             try:
                 candidate = _plan_at_speeds(problem, options, geometry, speeds, pool, report,
-                                            chosen, give_up)
+                                            chosen, give_up, detours)
             except _GiveUp as gave_up:
                 tried.append({"candidate": label, "cruise_speed": float(speeds.max()),
                               "abandoned_at_loop_time": float(gave_up.args[0])})
@@ -934,6 +987,84 @@ def plan(
         sorties = plan_sorties(problem, best.trajectory, best.peak_variance, limits)
         report("sorties", 1.0)
     stats = dict(best.stats)
+    if detours is not None:
+        report("zones", 0.0)
+        stats["zones"] = _zone_report(problem, options, best, detours, free_discs, report)
+        report("zones", 1.0)
     stats.update(planning_time_s=time.perf_counter() - started, tour_time_s=tour_time,
                  cruise_candidates=tried)
     return replace(best, stats=stats, sorties=sorties)
+
+
+# ----------------------------------------------------------------------------------------------
+# Zones: the tour around them and the check of what was planned
+# ----------------------------------------------------------------------------------------------
+
+
+def _zoned_tour(problem: Problem, options: PlanOptions
+                ) -> tuple[TourGeometry, Detours, list[FreeDisc]]:
+    """Free discs, shortest free paths between them, their tour and its links (zones)."""
+    assert problem.zones is not None
+    space = FreeSpace(problem.zones)
+    free_discs = [space.free_disc(c, r) for c, r in zip(problem.centres_xy, problem.radii,
+                                                         strict=True)]
+    centres = np.array([d.centre for d in free_discs])
+    radii = np.array([d.radius for d in free_discs])
+    length, paths = space.paths(centres)
+    if not np.all(np.isfinite(length)):
+        a, b = (int(x[0]) for x in np.nonzero(~np.isfinite(length)))
+        raise PlanningError(f"no free path from POI {problem.pois[a].id!r} to "
+                            f"{problem.pois[b].id!r} inside the fence and around the keep-out "
+                            f"zones (clearance_m {problem.zones.clearance_m:g} m)")
+    start = visit_order(centres, seed=options.tour_seed)
+    order = visit_order_matrix(length, seed=options.tour_seed, start=start)
+    geometry = path_tour_geometry(centres, radii, order, paths)
+    limits = Limits(problem.vehicle.v_max, problem.vehicle.a_max, problem.vehicle.j_max)
+    return geometry, Detours(geometry, space, limits, options.knot_spacing), free_discs
+
+
+def _zone_report(problem: Problem, options: PlanOptions, best: Plan, detours: Detours,
+                 free_discs: list[FreeDisc], report: ProgressCallback) -> dict:
+    """Dense check of the planned loop against the zones as given, and what they cost.
+
+    Every ``clearance / (50 v_max)`` s of the loop (at most clearance / 50 m apart) the
+    position's distance to every zone boundary (exact shapes, no inflation) must be at least
+    ``clearance_m``; the smallest is reported (within clearance / 100 of the true minimum).
+    Raises PlanningError otherwise (it would be a bug: every piece is certified by its cell).
+    """
+    zones = problem.zones
+    assert zones is not None
+    clearance = zones.clearance_m
+    step = clearance / (50.0 * problem.vehicle.v_max)
+    times = np.arange(0.0, best.loop_time, step)
+    smallest, nearest = math.inf, ""
+    for chunk in np.array_split(times, max(1, times.size // 20000)):
+        xy = best.trajectory.sample(chunk).position[:, :2]
+        distance, names = zone_distance(xy, zones)
+        if distance.size:
+            k = int(np.argmin(distance.min(axis=0)))
+            if float(distance[:, k].min()) < smallest:
+                smallest, nearest = float(distance[:, k].min()), names[k]
+    if smallest < clearance * (1.0 - 1e-6):
+        raise PlanningError(f"the planned loop comes {smallest:.3f} m from {nearest}, closer "
+                            f"than clearance_m {clearance:g} m (a planner fault)")
+    found = {
+        "clearance_m": clearance,
+        "clearance_min_m": smallest,
+        "nearest_zone": nearest,
+        "check_step_s": step,
+        "detour_links": len(detours.bent),
+        "corridor_socp_count": detours.solves,
+        "corridor_socp_time_s": detours.solve_time_s,
+        "shrunk_discs": [{"poi": p.id, "radius": p.radius, "free_radius": d.radius,
+                          "limited_by": d.limited_by}
+                         for p, d in zip(problem.pois, free_discs, strict=True)
+                         if d.limited_by],
+        "loop_time_s": best.loop_time,
+    }
+    if options.compare_without_zones:  # progress (and a cancel) as the stage "zones"
+        free = plan(replace(problem, zones=None), options,
+                    progress=lambda stage, fraction: report("zones", 0.5))
+        found["loop_time_without_zones_s"] = free.loop_time
+        found["max_variance_without_zones"] = free.max_variance
+    return found
