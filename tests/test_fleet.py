@@ -381,3 +381,24 @@ def test_each_vehicle_flies_within_its_own_limits(field):
     shared = plan_fleet(replace(field, fleet=replace(fleet, strategy="shared")),
                         FleetOptions(workers=1))
     assert all((e.plan.v_max, e.plan.a_max) == (6.0, 5.0) for e in shared.vehicles)
+
+
+def test_fleet_parts_keep_the_problems_zones(field):
+    from ftop_core.planning.zones import KeepOut, Zones
+
+    middle = field.centres_xy.mean(axis=0)
+    # a mast between the POIs: no disc overlaps it (the planner refuses such a problem)
+    gap = np.hypot(*(field.centres_xy - middle).T) - field.radii
+    radius = float(min(gap.min() - 6.0, 15.0))
+    assert radius > 2.0
+    zones = Zones(keep_out=(KeepOut("mast", center=tuple(middle), radius=radius),),
+                  clearance_m=2.0)
+    problem = replace(field, zones=zones, fleet=default_fleet(2, strategy="partition"))
+    result = plan_fleet(problem, FleetOptions(workers=1))
+    shared = plan_fleet(replace(problem, fleet=default_fleet(2, strategy="shared")),
+                        FleetOptions(workers=1))
+    for entry in result.vehicles + shared.vehicles:
+        assert "zones" in entry.plan.stats  # each vehicle's plan() saw the zones
+        xy = entry.plan.trajectory.position(np.linspace(0, entry.plan.loop_time, 4000))[:, :2]
+        distance = np.hypot(*(xy - middle).T) - radius  # independent of the planner's
+        assert distance.min() >= 2.0 - 1e-6

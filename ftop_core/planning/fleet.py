@@ -305,14 +305,19 @@ def _partition_input(problem: Problem, fleet: Fleet,
 
 def _part_job(problem: Problem, fleet: Fleet, options: FleetOptions, k: int,
               order: np.ndarray) -> tuple[Problem, PlanOptions]:
-    """Vehicle k's plan() job: its POIs (problem order) and the tour through them."""
+    """Vehicle k's plan() job: its POIs (problem order) and the tour through them.
+
+    Everything else of the problem (zones) stays. Without zones the vehicle flies the tour
+    its separation was checked on; with zones plan() makes its own tour (links then bend
+    around the zones, and only the planned paths' check holds).
+    """
     part = np.sort(order)
-    # each vehicle flies the tour its separation was checked on (positions within its part)
-    tour = tuple(np.searchsorted(part, order).tolist())
-    return (Problem(pois=tuple(problem.pois[int(i)] for i in part),
-                    vehicle=fleet.vehicles[k].limits(problem.vehicle),
-                    sampling_rate=problem.sampling_rate),
-            replace(options.plan_options, visit_order=tour))
+    sub = replace(problem, pois=tuple(problem.pois[int(i)] for i in part),
+                  vehicle=fleet.vehicles[k].limits(problem.vehicle), fleet=None)
+    if getattr(problem, "zones", None) is not None:
+        return sub, options.plan_options
+    tour = tuple(np.searchsorted(part, order).tolist())  # positions within its part
+    return sub, replace(options.plan_options, visit_order=tour)
 
 
 def _partition_jobs(problem: Problem, fleet: Fleet, options: FleetOptions,

@@ -429,10 +429,6 @@ def check_problem(problem: Problem) -> None:
         if problem.endurance is not None:
             raise ProblemError("fleet: a fleet with an endurance (sorties from a base) is not "
                                "supported yet: remove vehicle.endurance_s and base, or fleet")
-        if problem.zones is not None:
-            raise ProblemError("fleet: a fleet with fence or keep_out zones is not planned yet "
-                               "(the vehicles' plans would ignore the zones): remove the zones "
-                               "or fleet")
     seen: dict[str, int] = {}
     for index, poi in enumerate(problem.pois):
         where = f"pois[{index}] (id {short_repr(poi.id)})"
