@@ -58,7 +58,7 @@ import numpy as np
 from ..errors import PlanFormatError, PlanningError
 from ..fileio import read_text, write_text_atomic
 from .observability import merge_intervals, region_intervals, worst_phase_bound
-from .partition import PartitionInput, partition_pois
+from .partition import LARGE, PartitionInput, partition_pois
 from .plan import PlanOptions, _quiet_worker, plan
 from .planfile import PLAN_FORMAT_VERSION, Plan, _json_value, plan_from_dict, plan_to_dict
 from .problem import Fleet, FleetVehicle, Problem, ProblemError, Vehicle, check_problem
@@ -344,7 +344,8 @@ def _refined(problem: Problem, fleet: Fleet, options: FleetOptions, runner: _Run
     the planned bounds are higher, by a factor that differs between parts (sharper turns,
     longer dwells). Each vehicle's estimate is scaled by its factor, the worst vehicle's
     boundary POIs moved again (no move that brings two tours too close) and the changed
-    vehicles planned again. None when nothing moved or the result is not better.
+    vehicles planned again. None when nothing moved or the result is not better. Not done
+    above :data:`.partition.LARGE` POIs (it replans most vehicles for a few per mille).
     """
     from .partition import (
         improve_partition,
@@ -522,6 +523,8 @@ def _partition_candidate(problem: Problem, fleet: Fleet, options: FleetOptions,
         except PlanningError as error:
             return str(error)
         if _separated(result.closest, fleet) is None:
+            if len(problem.pois) > LARGE:  # a second round of plans for a few per mille
+                return result
             refined = _refined(problem, fleet, options, runner, result,
                                {**info, "partition_attempts": attempt + 1})
             return result if refined is None else refined
