@@ -2,7 +2,8 @@
 #
 #   make test      venv + messages + package install + lint + pytest (what CI runs)
 #   make demo      fly a whole monitoring mission over MAVLink and report on it (ftop_demo);
-#                  AUTOPILOT=arducopter flies a real ArduCopter SITL; DEMO_ARGS="..." for more
+#                  AUTOPILOT=arducopter flies a real ArduCopter SITL, AUTOPILOT=px4 a real PX4
+#                  SITL (SIH); DEMO_ARGS="..." for more
 #   make venv      .venv with the pinned wheels of requirements-dev.txt
 #   make msgs      build and install msg_defs/ (ament_cmake package ftop_msgs) into .venv
 #   make install   pip install this package (ftop_core + ftop_ros, non-editable) into .venv

@@ -2,7 +2,7 @@
 
 For each autopilot (``--autopilots px4,arducopter``) and each seed: a fresh SITL (PX4 SIH of
 ``../shared/px4``, ArduCopter of ``../shared/sitl``), planner_node at 5 m/s, a_max 2, j_max 5
-over 5 POIs laid out at random by the seed (a 25-45 m field, at least 8 m apart), and
+over 5 POIs laid out at random by the seed (a 25-45 m field, at least 9 m apart), and
 tracker_node with only ``mavlink_url``, ``auto_start`` and ``takeoff_altitude`` (the autopilot
 auto-detected, every other parameter at its default). Measured by this process from its own
 MAVLink observer on a second link (not the tracker's telemetry) against the trajectory
@@ -59,15 +59,18 @@ def layout(seed: int) -> tuple[list[tuple[float, float, float]], list[tuple[floa
     points: list[tuple[float, float, float]] = []
     while len(points) < 5:
         x, y = rng.uniform(-side / 2, side / 2), rng.uniform(-side / 2, side / 2)
-        if all(math.hypot(x - px, y - py) >= 8.0 for px, py, _ in points):
+        if all(math.hypot(x - px, y - py) >= 9.0 for px, py, _ in points):
             points.append((round(x, 1), round(y, 1), round(rng.uniform(0.3, 0.8), 2)))
-    moved = list(points)
-    for index in rng.sample(range(5), rng.choice((2, 3))):
-        x, y, w = moved[index]
-        angle, distance = rng.uniform(0, 2 * math.pi), rng.uniform(3.0, 6.0)
-        moved[index] = (round(x + distance * math.cos(angle), 1),
-                        round(y + distance * math.sin(angle), 1), w)
-    return points, moved
+    while True:  # moved POIs must not overlap either (regions 4 m: centres 9 m apart)
+        moved = list(points)
+        for index in rng.sample(range(5), rng.choice((2, 3))):
+            x, y, w = moved[index]
+            angle, distance = rng.uniform(0, 2 * math.pi), rng.uniform(3.0, 6.0)
+            moved[index] = (round(x + distance * math.cos(angle), 1),
+                            round(y + distance * math.sin(angle), 1), w)
+        if all(math.hypot(a[0] - b[0], a[1] - b[1]) >= 9.0
+               for i, a in enumerate(moved) for b in moved[i + 1:]):
+            return points, moved
 
 
 def best_lag(session, since: float, until: float) -> tuple[float, float]:
@@ -193,7 +196,7 @@ def main() -> int:
                 with realtime_lock():
                     try:
                         row = fly(autopilot, seed, context)
-                    except (AssertionError, TimeoutError, RuntimeError) as error:
+                    except Exception as error:  # noqa: BLE001 - reported, the next flight runs
                         row = {"autopilot": autopilot, "seed": seed,
                                "error": str(error)[:300]}
                 rows.append(row)

@@ -542,3 +542,24 @@ def test_auto_start_that_gave_up_stays_given_up_until_a_new_trajectory():
     run.add(square_loop(speed=2.0, side=10.0), trajectory_id=2)  # a new trajectory: again
     run.for_seconds(10.0)
     assert run.commands(MAV_CMD_COMPONENT_ARM_DISARM, since=given_up + 10.0)
+
+
+def test_hold_lead_and_feedforward_state_sample_the_trajectory_ahead():
+    # the tracker sets these on PX4: every tracked setpoint is the trajectory's state
+    # hold_lead s ahead; the feed-forward state feedforward_lead s further
+    run = tracking_run(PX4)
+    flown = run.controller._flown
+    run.controller.hold_lead = 0.025
+    run.controller.feedforward_lead = 0.15
+    step = run.step()
+    now = run.steps[-1][0]
+    assert step.status.phase == "tracking"
+    assert np.allclose(step.setpoint.position, flown.state(now + 0.025).position, atol=1e-9)
+    assert np.allclose(step.setpoint.velocity, flown.state(now + 0.025).velocity, atol=1e-9)
+    ahead = step.feedforward_state
+    assert np.allclose(ahead.acceleration, flown.state(now + 0.175).acceleration, atol=1e-9)
+    assert np.allclose(ahead.velocity, flown.state(now + 0.175).velocity, atol=1e-9)
+    run.controller.hold_lead = run.controller.feedforward_lead = 0.0
+    step = run.step()
+    assert step.feedforward_state is None
+    assert np.allclose(step.setpoint.position, flown.state(run.steps[-1][0]).position, atol=1e-9)

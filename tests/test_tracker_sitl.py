@@ -275,7 +275,8 @@ class Flight:
 
     def start_tracker(self, *, auto_start: bool, url: str | None = None, **extra):
         parameters = {"mavlink_url": url or self.vehicle.mavlink_url, "auto_start": auto_start,
-                      "takeoff_altitude": ALTITUDE, "autopilot": self.vehicle.autopilot,
+                      # the autopilot is left to auto-detection (the default), as a user would
+                      "takeoff_altitude": ALTITUDE,
                       "on_exit": "hold" if self.vehicle.autopilot == "ardupilot" else "land",
                       **self.vehicle.tracker_parameters, **extra}
         command = [executable("tracker_node"), "--ros-args"]

@@ -367,6 +367,9 @@ class FlightController:
         self._autopilot: Autopilot | None = None
         #: Look-ahead of :attr:`Step.feedforward_state`, s (set by the tracker; 0: none).
         self.feedforward_lead = 0.0
+        #: Extra look-ahead of every tracked setpoint, s (set by the tracker: half the
+        #: setpoint period for an autopilot that holds setpoints, PX4; 0: none).
+        self.hold_lead = 0.0
         self._limits: VehicleLimitValues | None = None
         self._limits_session: int | None = None
         self._schedule = Schedule()
@@ -850,7 +853,10 @@ class FlightController:
         return self._source_state(t)
 
     def _emit(self, step: Step, now: float, vehicle: VehicleView) -> None:
-        state = self._ahead_state(now + self.config.setpoint_lead)
+        # hold_lead: an autopilot that holds each setpoint until the next one (PX4) flies it
+        # for a whole period, on average half a period after it was sampled
+        lead = self.config.setpoint_lead + self.hold_lead
+        state = self._ahead_state(now + lead)
         if state is None:
             return
         yaw = heading_for(state.velocity, self.config.yaw_mode, previous=self._yaw,
@@ -859,8 +865,7 @@ class FlightController:
             self._yaw = yaw
         step.setpoint = SetpointEnu(state.position, state.velocity, state.acceleration, yaw)
         if self.feedforward_lead > 0.0:
-            step.feedforward_state = self._ahead_state(
-                now + self.config.setpoint_lead + self.feedforward_lead)
+            step.feedforward_state = self._ahead_state(now + lead + self.feedforward_lead)
         self._reference_at_measurement = self._source_state(now - vehicle.position_age)
 
     # --------------------------------------------------------------------------- take-off

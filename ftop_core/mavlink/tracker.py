@@ -325,6 +325,7 @@ class Tracker:
         if not compensated:
             self._feedforward = Feedforward()
             self._controller.feedforward_lead = 0.0
+            self._controller.hold_lead = 0.0
             return
         if autopilot is not None and autopilot.name == "px4" and vehicle is not None and (
             self._gain_session != vehicle.session
@@ -338,6 +339,9 @@ class Tracker:
         self._feedforward = Feedforward("compensated", float(gain or 0.0),
                                         self._drag.estimator.coefficient, float(lead or 0.0))
         self._controller.feedforward_lead = self._feedforward.lead
+        # PX4 holds a setpoint until the next one comes (no propagation by its velocity, as
+        # ArduCopter's GUIDED does): sample the trajectory half a period ahead
+        self._controller.hold_lead = 0.5 * self.config.setpoint_period if px4 else 0.0
 
     def _gain_read(self, result: ParameterResult) -> None:
         value = result.values.get(PX4_DERIVATIVE_GAIN)
