@@ -16,6 +16,13 @@ the failsafe never triggered (the vehicle's log, and the mode never changed unde
 tracker: no ``pilot`` phase); the estimator's worst variance of each POI, after its first
 observation, stays within the planner's bound over the mission cycle (+5 % for the first
 visits, as the demo allows).
+
+The same flight on the real ArduCopter SITL (tests/vehicles.py; skipped without it): its own
+simulated pack (SIM_BATT_CAP_AH 2 Ah, the monitor's BATT_CAPACITY 2000 mAh), a low/critical
+failsafe set below the reserve (BATT_FS_LOW_ACT land); this test plays the person at the base:
+when the tracker awaits the swap it changes SIM_BATT_CAP_AH (a fresh simulated pack) and sends
+MAV_CMD_BATTERY_RESET (the monitor back to 100 %), and the tracker sees the charge rise. No
+"Battery ... low/critical" STATUSTEXT (the test's own link) may appear.
 """
 
 from __future__ import annotations
@@ -27,8 +34,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from ros_helpers import PythonChild, child_env, wait_for
 from test_tracker_sitl import RosSide, executable, stamp
+from vehicles import ARDUCOPTER_HOWTO, Observer, arducopter_sitl, find_arducopter
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 SCENARIO = REPOSITORY / "config" / "scenarios" / "demo_sorties.yaml"
@@ -59,7 +68,13 @@ def module_context():
     context.try_shutdown()
 
 
-def test_two_sorties_with_a_swap_on_sitl_vehicle(module_context):
+def fly_mission(module_context, scenario: Path, tracker_url: str, children: dict,
+                swap=None, vehicle_log=None, texts=None) -> None:
+    """Plan ``scenario``, fly it with tracker_node on ``tracker_url``; check two sorties.
+
+    ``swap(state)``: the person at the base (called once the vehicle awaits the swap);
+    ``vehicle_log()``: the vehicle's output so far; ``texts()``: its STATUSTEXTs.
+    """
     from ftop_msgs.msg import PoiEstimateArray
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import BatteryState
@@ -71,31 +86,25 @@ def test_two_sorties_with_a_swap_on_sitl_vehicle(module_context):
     with ros._lock:
         ros.node.create_subscription(PoiEstimateArray, "estimates", estimates.append, stream)
         ros.node.create_subscription(BatteryState, "battery", batteries.append, stream)
-    port = free_port()
-    vehicle_command = [executable("sitl_vehicle"), "--ros-args",
-                       "-p", f"mavlink_urls:=['udpout:127.0.0.1:{port}']",
-                       "-p", f"initial_position:=[{BASE[0]}, {BASE[1]}]",
-                       "-p", "autopilot_parameters:=['LAND_ALT_LOW_M=3']"]
-    for name, value in BATTERY.items():
-        vehicle_command += ["-p", f"{name}:={value}"]
-    children = {}
     try:
-        children["vehicle"] = start(vehicle_command)
         children["planner"] = start([executable("planner_node"), "--ros-args",
-                                     "-p", f"problem_file:={SCENARIO}",
+                                     "-p", f"problem_file:={scenario}",
                                      "-p", "planning_budget_s:=2.0"])
         children["estimator"] = start([executable("estimator_node"), "--ros-args",
-                                       "-p", f"problem_file:={SCENARIO}"])
+                                       "-p", f"problem_file:={scenario}"])
         first = wait_for(lambda: ros.trajectories[0][1] if ros.trajectories else None, 90.0,
                          what="the first trajectory")
         assert first.has_mission and first.loop_passes >= 2
         children["tracker"] = start([executable("tracker_node"), "--ros-args",
-                                     "-p", f"mavlink_url:=udpin:127.0.0.1:{port}",
-                                     "-p", "auto_start:=true",
-                                     "-p", "battery_capacity_mah:=600.0"])
-        tracking = ros.wait_state(lambda s: s.phase_name == "tracking", 90.0, "tracking")
+                                     "-p", f"mavlink_url:={tracker_url}",
+                                     "-p", "auto_start:=true"])
+        tracking = ros.wait_state(lambda s: s.phase_name == "tracking", 180.0, "tracking")
         landing = ros.wait_state(lambda s: s.phase_name == "landing", first.period + 30.0,
                                  "the landing at the turnaround")
+        if swap is not None:
+            waiting = ros.wait_state(lambda s: s.phase_name == "awaiting_swap", 90.0,
+                                     "waiting for the swap")
+            swap(waiting)
         swapped = ros.wait_state(lambda s: s.swaps >= 1, 90.0, "the battery swap")
         back = ros.wait_state(lambda s: s.phase_name == "tracking" and s.sortie == 2
                               and stamp(s) > stamp(swapped), 90.0,
@@ -121,16 +130,21 @@ def test_two_sorties_with_a_swap_on_sitl_vehicle(module_context):
         assert not landed.armed
         # the battery: published, drained in sortie 1, full again after the swap
         assert batteries and all(0.0 <= b.percentage <= 1.0 for b in batteries)
-        before = [s.battery_remaining for s in states if stamp(s) < stamp(landing)]
+        before = [s.battery_remaining for s in states
+                  if stamp(s) < stamp(landing) and s.battery_known]
         after = [s.battery_remaining for s in states if stamp(s) > stamp(back)]
+        assert before and after and np.isfinite(before + after).all()
         assert min(before) < 0.9 and max(after) > 0.9
         measured = [s for s in states if s.battery_rate_measured]
         assert measured and all(s.battery_usable_time > 0 for s in measured)
-        # no failsafe: the vehicle never said so, and no mode change took the vehicle away
-        children["vehicle"].poll_line(lambda line: False)  # every queued line into output
-        vehicle_log = "\n".join(children["vehicle"].output)
-        assert "battery failsafe" not in vehicle_log
-        assert "battery swapped" in vehicle_log
+        assert np.isfinite([s.battery_voltage for s in measured]).all()
+        # no failsafe: the vehicle never said so
+        if vehicle_log is not None:
+            log = vehicle_log()
+            assert "battery failsafe" not in log and "battery swapped" in log
+        if texts is not None:
+            said = texts()
+            assert not [t for t in said if "Battery" in t and ("low" in t or "critical" in t)]
         # back on the trajectory: small tracking errors in the second sortie
         errors = [e.horizontal for e in list(ros.errors)
                   if stamp(back) + 2.0 <= stamp(e) <= end]
@@ -152,14 +166,71 @@ def test_two_sorties_with_a_swap_on_sitl_vehicle(module_context):
         print(f"\nsorties: tracking at {stamp(tracking):.1f}, landing {stamp(landing):.1f}, "
               f"swap {stamp(swapped):.1f}, back {stamp(back):.1f}; landing error "
               f"{landed.landing_error:.2f} m; second-sortie max error {max(errors):.2f} m; "
-              f"worst variance {worst} vs bound {bound}; schedule shift "
-              f"{states[-1].schedule_shift:.1f} s")
+              f"battery {min(before):.0%} at the landing, current "
+              f"{np.median([s.battery_current for s in measured]):.1f} A; worst variance "
+              f"{worst} vs bound {bound}; schedule shift {states[-1].schedule_shift:.1f} s")
         assert set(worst) == set(bound)
         for poi, value in worst.items():
             assert value <= bound[poi] * 1.05, (poi, value, bound[poi])
         assert math.isfinite(states[-1].schedule_shift)
-        assert np.isfinite([s.battery_voltage for s in measured]).all()
     finally:
-        for child in children.values():
-            child.stop()
+        for name in ("tracker", "planner", "estimator"):
+            if name in children:
+                children.pop(name).stop()
         ros.close()
+
+
+def test_two_sorties_with_a_swap_on_sitl_vehicle(module_context):
+    port = free_port()
+    command = [executable("sitl_vehicle"), "--ros-args",
+               "-p", f"mavlink_urls:=['udpout:127.0.0.1:{port}']",
+               "-p", f"initial_position:=[{BASE[0]}, {BASE[1]}]",
+               "-p", "autopilot_parameters:=['LAND_ALT_LOW_M=3']"]
+    for name, value in BATTERY.items():
+        command += ["-p", f"{name}:={value}"]
+    children = {"vehicle": start(command)}
+
+    def vehicle_log() -> str:
+        children["vehicle"].poll_line(lambda line: False)  # every queued line into output
+        return "\n".join(children["vehicle"].output)
+
+    try:
+        fly_mission(module_context, SCENARIO, f"udpin:127.0.0.1:{port}", children,
+                    vehicle_log=vehicle_log)
+    finally:
+        children["vehicle"].stop()
+
+
+#: ArduCopter SITL's simulated pack and its monitor (docs/flying.md, "Simulated batteries"):
+#: 2 Ah, the monitor told so (its "+" quad draws ~30 A: ~4 min of flight; with 1 Ah the
+#: estimate returns early in the second sortie, rightly); the failsafe lands below 10 % (mAh)
+#: or 9.9 V (~15 % on the LiPo table of SIM_Battery), both below the mission's 20 % reserve.
+ARDUCOPTER_BATTERY = {"SIM_BATT_CAP_AH": 2.0, "BATT_CAPACITY": 2000, "BATT_LOW_MAH": 200,
+                      "BATT_LOW_VOLT": 9.9, "BATT_FS_LOW_ACT": 1, "BATT_CRT_MAH": 100,
+                      "BATT_CRT_VOLT": 9.6, "BATT_FS_CRT_ACT": 1}
+
+
+@pytest.mark.skipif(find_arducopter() is None, reason=ARDUCOPTER_HOWTO)
+def test_two_sorties_with_a_swap_on_arducopter_sitl(module_context, tmp_path):
+    scenario = yaml.safe_load(SCENARIO.read_text())
+    # the SITL starts at home (the base); its LAND descends at 0.5 m/s below 10 m: 60 s turnaround
+    scenario["base"] = {"position": [0.0, 0.0, 0.0], "turnaround_s": 60.0}
+    path = tmp_path / "sorties.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    with arducopter_sitl(tmp_path / "sitl", parameters=ARDUCOPTER_BATTERY) as vehicle, Observer(
+            vehicle.observer_url) as observer:
+        swaps = [2.0]
+
+        def swap(state) -> None:
+            # the person at the base: a fresh pack (a changed SIM_BATT_CAP_AH resets it) and the
+            # monitor told so (MAV_CMD_BATTERY_RESET: battery mask 1, 100 %)
+            swaps.append(swaps[-1] + 0.001)
+            observer.send(lambda mav, system, component: mav.param_set_send(
+                system, component, b"SIM_BATT_CAP_AH", swaps[-1], 9))
+            observer.send(lambda mav, system, component: mav.command_long_send(
+                system, component, 42651, 0, 1, 100, 0, 0, 0, 0, 0))
+
+        def texts() -> list[str]:
+            return [sample.values[1] for sample in observer.of("text")]
+
+        fly_mission(module_context, path, vehicle.mavlink_url, {}, swap=swap, texts=texts)

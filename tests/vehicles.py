@@ -142,10 +142,12 @@ ARDUCOPTER_HOWTO = (
 
 
 @contextlib.contextmanager
-def arducopter_sitl(scratch: Path) -> Iterator[Vehicle]:
+def arducopter_sitl(scratch: Path, *,
+                    parameters: dict[str, float] | None = None) -> Iterator[Vehicle]:
     """ArduCopter SITL: serial0 TCP 5760, serial1 -> the tracker (UDP 14550), serial2 -> observer.
 
-    ``-w`` wipes stored parameters: a clean vehicle with the default parameter file each run.
+    ``-w`` wipes stored parameters: a clean vehicle with the default parameter file each run;
+    ``parameters`` are set on top of it (a second ``--defaults`` file in ``scratch``).
     """
     program = find_arducopter()
     if program is None:
@@ -157,8 +159,13 @@ def arducopter_sitl(scratch: Path) -> Iterator[Vehicle]:
                "--home", HOME, "--serial0", "tcp:0",
                "--serial1", "udpclient:127.0.0.1:14550",
                "--serial2", "udpclient:127.0.0.1:14560"]
-    if defaults.is_file():
-        command[7:7] = ["--defaults", str(defaults)]
+    files = [str(defaults)] if defaults.is_file() else []
+    if parameters:
+        extra = scratch / "extra.parm"
+        extra.write_text("".join(f"{name} {value}\n" for name, value in parameters.items()))
+        files.append(str(extra))
+    if files:
+        command[7:7] = ["--defaults", ",".join(files)]
     with open(log, "w") as output:
         process = subprocess.Popen(command, cwd=scratch, stdout=output,
                                    stderr=subprocess.STDOUT, start_new_session=True)
@@ -344,7 +351,8 @@ class Observer:
 
     It sends a GCS heartbeat (system 250) and asks for LOCAL_POSITION_NED and
     POSITION_TARGET_LOCAL_NED on its link; it records positions, heartbeats (custom_mode,
-    base_mode) and the target echo with wall-clock times.
+    base_mode), the target echo and STATUSTEXT (``text``: severity, text) with wall-clock
+    times. :meth:`send` sends a message from its thread (pymavlink is not thread-safe).
     """
 
     def __init__(self, url: str, *, system_id: int = 250) -> None:
@@ -357,6 +365,7 @@ class Observer:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._vehicle: tuple[int, int] | None = None
+        self._outbox: list = []
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def __enter__(self) -> Observer:
@@ -368,11 +377,21 @@ class Observer:
         self._thread.join(timeout=3)
         self.connection.close()
 
+    def send(self, function) -> None:
+        """``function(mav, target_system, target_component)`` called from the thread."""
+        with self._lock:
+            self._outbox.append(function)
+
     def _run(self) -> None:
         last_heartbeat = 0.0
         requested = 0.0
         while not self._stop.is_set():
             now = time.time()
+            with self._lock:
+                outgoing, self._outbox = self._outbox, []
+            for function in outgoing:
+                if self._vehicle is not None:
+                    function(self.connection.mav, *self._vehicle)
             if now - last_heartbeat >= 1.0:
                 last_heartbeat = now
                 self.connection.mav.heartbeat_send(6, 8, 0, 0, 4)  # GCS, no autopilot
@@ -400,6 +419,10 @@ class Observer:
             elif kind == "LOCAL_POSITION_NED":
                 self._add(Sample(now, "position", (message.x, message.y, message.z, message.vx,
                                                    message.vy, message.vz)))
+            elif kind == "STATUSTEXT":
+                text = message.text
+                text = text.decode(errors="replace") if isinstance(text, bytes) else str(text)
+                self._add(Sample(now, "text", (int(message.severity), text.rstrip("\0"))))
             elif kind == "POSITION_TARGET_LOCAL_NED":
                 self._add(Sample(now, "target", (message.type_mask, message.x, message.y,
                                                  message.z, message.vx, message.vy,
