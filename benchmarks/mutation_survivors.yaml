@@ -190,3 +190,9 @@
   before: value = np.array(getattr(self, name), dtype=float).reshape(-1)
   after: value = np.array(getattr(self, name), dtype=float).reshape(-2)
   reason: "equivalent: numpy's reshape takes any negative size as the one unknown dimension"
+
+# --- vehicle_limits.py
+- file: ftop_core/planning/vehicle_limits.py
+  function: cap_limits
+  before: assert v is not None and a is not None
+  reason: "cannot change behaviour: an internal assertion (v_max and a_max start as floats and a cap only lowers them to a known float)"

@@ -209,3 +209,14 @@ def test_small_positive_limits_are_read_and_the_declared_limits_are_kept():
     usage = trajectory_usage(PrefixedTrajectory(loop=Trajectory(2.0, (line,))),
                              declared_v_max=6.0, declared_a_max=2.0, declared_j_max=3.0)
     assert (usage.declared_v_max, usage.declared_a_max, usage.declared_j_max) == (6.0, 2.0, 3.0)
+
+
+def test_a_cap_describes_its_parameter_and_value_or_that_it_is_unknown():
+    from ftop_core.planning.vehicle_limits import LimitCap
+
+    assert LimitCap("speed", 10.0, "WP_SPD", "v_max").describe() == "WP_SPD 10 m/s"
+    assert LimitCap("acceleration", 2.5, "WP_ACC", "a_max").describe() == "WP_ACC 2.5 m/s^2"
+    assert (LimitCap("lean", 5.66234, "ATC_ANGLE_MAX", "a_max").describe()
+            == "g tan(ATC_ANGLE_MAX) 5.662 m/s^2")
+    assert LimitCap("jerk", 8.0, "MPC_JERK_MAX", "j_max").describe() == "MPC_JERK_MAX 8 m/s^3"
+    assert LimitCap("speed", None, "WP_SPD", "v_max").describe() == "WP_SPD unknown"
