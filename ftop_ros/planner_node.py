@@ -151,7 +151,11 @@ from ftop_ros.planner_settings import (
     usage,
     vehicle_limit_values,
 )
-from ftop_ros.problem_loading import check_problem_path, load_problem_file
+from ftop_ros.problem_loading import (
+    check_problem_path,
+    check_single_vehicle,
+    load_problem_file,
+)
 from ftop_ros.tracker_following import (
     ActiveTrajectory,
     TrackerView,
@@ -625,6 +629,7 @@ class PlannerNode(Node):
         """Load and check a problem file off the executor (raises ProblemError)."""
         problem = load_problem_file(path, timeout_s=settings["problem_file_timeout_s"],
                                     stop=self._stop)
+        check_single_vehicle(problem, path)
         _check_count(len(problem.pois), settings, path)
         check_area(problem.pois, settings["area_half_size_m"])
         return problem

@@ -30,6 +30,7 @@ __all__ = [
     "MAX_PROBLEM_FILE_BYTES",
     "MAX_LOADER_MEMORY_BYTES",
     "check_problem_path",
+    "check_single_vehicle",
     "load_problem_file",
 ]
 
@@ -151,3 +152,26 @@ def load_problem_file(
     if not isinstance(value, Problem):
         raise ProblemError(f"{path}: cannot load: unexpected loader result")
     return value
+
+
+def check_single_vehicle(problem: Problem, path: str) -> None:
+    """ProblemError if ``problem`` has a fleet of several vehicles: planner_node flies one.
+
+    A fleet's file is never planned as if it were one vehicle's (its vehicles would be
+    ignored without a word): plan it with ``ftop plan``, or give each vehicle's node its own
+    problem.
+    """
+    fleet = problem.fleet
+    if fleet is None:
+        return
+    if len(fleet.vehicles) > 1:
+        raise ProblemError(
+            f"{path}: fleet: {len(fleet.vehicles)} vehicles; planner_node plans one vehicle "
+            "(fleets are planned by `ftop plan` only, so far): remove the fleet section or "
+            "give each vehicle its own problem file")
+    own = [key for key in ("v_max", "a_max", "j_max", "altitude", "start", "base")
+           if getattr(fleet.vehicles[0], key) is not None]
+    if own:
+        raise ProblemError(
+            f"{path}: fleet.vehicles[0]: {', '.join(own)} of a fleet's vehicle are not read by "
+            "planner_node: put them in the vehicle section (or base) instead")

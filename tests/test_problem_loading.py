@@ -96,3 +96,28 @@ def test_the_cheap_checks(tmp_path):
     with pytest.raises(ProblemError, match="larger than the 1000 bytes"):
         check_problem_path(str(big), max_bytes=1000)
     check_problem_path(str(Path(__file__)))
+
+
+def test_planner_node_refuses_a_fleet_instead_of_flying_one_vehicle_of_it(tmp_path):
+    from dataclasses import replace
+
+    from ftop_core.planning.problem import Fleet, FleetVehicle
+    from ftop_ros.problem_loading import check_single_vehicle
+
+    problem = paper_scenario(4, seed=0)
+    check_single_vehicle(problem, "p.yaml")  # no fleet: planned as today
+    one = replace(problem, fleet=Fleet((FleetVehicle("uav1", "/uav1"),)))
+    check_single_vehicle(one, "p.yaml")  # a fleet of one plain vehicle is that vehicle
+    two = replace(problem, fleet=Fleet((FleetVehicle("uav1", "/uav1"),
+                                        FleetVehicle("uav2", "/uav2"))))
+    with pytest.raises(ProblemError, match=r"p\.yaml: fleet: 2 vehicles; planner_node plans one"):
+        check_single_vehicle(two, "p.yaml")
+    faster = replace(problem, fleet=Fleet((FleetVehicle("uav1", "/uav1", v_max=3.0),)))
+    with pytest.raises(ProblemError, match=r"fleet.vehicles\[0\]: v_max of a fleet's vehicle"):
+        check_single_vehicle(faster, "p.yaml")
+    # and the node's loader applies it to a file
+    path = tmp_path / "fleet.yaml"
+    save_problem(two, path)
+    loaded = load_problem_file(str(path), timeout_s=30.0)
+    with pytest.raises(ProblemError, match="2 vehicles"):
+        check_single_vehicle(loaded, str(path))
