@@ -164,6 +164,9 @@ def fly(autopilot: str, seed: int, context) -> dict[str, object]:
                      what="the replan flown")
             errors = session.horizontal_errors(switch - 3.0, after)
             result["replan_rms_m"] = round(float(np.sqrt(np.mean(errors**2))), 3)
+            result["replan_phases"] = sorted({s.phase_name for s in list(ros.states)
+                                              if switch - 3.0 <= chain.stamp(s) <= after})
+            result["transition_s"] = round(new.transition_duration, 1)
             result["replan_max_m"] = round(float(errors.max()), 3)
         finally:
             for child in (tracker, planner):

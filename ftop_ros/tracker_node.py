@@ -257,6 +257,7 @@ class TrackerNode(Node):
         del key
         self._security_logged: tuple | None = None
         self._feedforward_logged: Feedforward | None = None
+        self._clock_logged: str | None = None
         self.tracker = Tracker(
             settings.mavlink_url,
             system_id=settings.system_id,
@@ -409,6 +410,7 @@ class TrackerNode(Node):
             self._publish_pose(record)
         self._publish_state(record, status)
         self._log_feedforward()
+        self._log_clock(telemetry)
         limits = status.vehicle_limits
         if limits is not None and limits is not self._limits_published:
             self._limits_published = limits
@@ -494,6 +496,18 @@ class TrackerNode(Node):
         state.vehicle_address = security.vehicle_address
         state.link_security = security.diagnosis(status.link_up)
         self._state_pub.publish(state)
+
+    def _log_clock(self, telemetry: Any) -> None:
+        """Say where the pose stamps come from, when that changes (TIMESYNC, messages)."""
+        fit = telemetry.clock
+        source = None if fit is None else fit.source
+        if source == self._clock_logged:
+            return
+        self._clock_logged = source
+        if fit is not None:
+            self.get_logger().info(
+                f"autopilot clock from {fit.source} ({fit.bins} s of evidence, skew "
+                f"{fit.skew * 100:+.2f} %): pose and odom stamped when measured")
 
     def _log_feedforward(self) -> None:
         """Say which acceleration feed-forward is sent, when it changes (drag: by 0.05 1/s)."""

@@ -7,7 +7,7 @@ tracker under test). One flight per backend (module-scoped fixture); the tests b
 order on it:
 
 1. auto start: mode, arming, take-off (ArduCopter) / climb (PX4), join, tracking;
-2. one whole loop: horizontal RMS error <= 1 m against the trajectory (computed here from the
+2. one whole loop: horizontal RMS error <= LOOP_RMS against the trajectory (computed here from the
    observer's LOCAL_POSITION_NED and the trajectory message), every POI region entered,
    setpoints accepted (ArduCopter: the POSITION_TARGET_LOCAL_NED echo repeats the setpoints;
    PX4: OFFBOARD held);
@@ -48,6 +48,14 @@ REPLANNED = [(2, 14, 0.5), (18, 20, 0.3), (24, 4, 0.8), (10, -9, 0.4), (-8, 2, 0
 WIDE = [(0, 0, 0.5), (90, 0, 0.3), (90, 80, 0.8), (0, 80, 0.4), (45, 130, 0.6)]
 RADIUS = 4.0
 START_TIMEOUT = {"arducopter": 150.0, "px4": 90.0, "sitl_vehicle": 60.0}  # EKF: ~42 s
+# Horizontal RMS bounds (m) at the tracker's defaults, 5 m/s: issue 16's targets (ArduCopter
+# 0.4, PX4 SIH 0.6) where the measurements leave a margin. Measured on random layouts
+# (benchmarks/bench_tracking_sitl.py, 2026-12-23): ArduCopter 0.26-0.28 on the loop and
+# through a replan; PX4 SIH 0.31-0.40 on the loop, 0.44-0.60 through a replan (so its replan
+# bound is 0.8, not the target: a bound at the worst measurement would fail one run in a few).
+# sitl_vehicle is ftop's stand-in, not a target: the bound of old.
+LOOP_RMS = {"arducopter": 0.4, "px4": 0.6, "sitl_vehicle": 1.0}
+REPLAN_RMS = {"arducopter": 0.4, "px4": 0.8, "sitl_vehicle": 1.0}
 
 
 def problem(points, radius=RADIUS, **vehicle):
@@ -407,7 +415,7 @@ def test_one_loop_is_tracked_within_one_metre(tracking):
     worst = flight.positions(start, end)[int(np.argmax(errors))][0] - start
     flight.metrics.update(loop_rms_m=round(rms, 3), loop_max_m=round(float(errors.max()), 3),
                           loop_max_at_s=round(worst, 2), loop_period_s=trajectory.period)
-    assert rms <= 1.0, f"horizontal RMS {rms:.3f} m over one loop"
+    assert rms <= LOOP_RMS[flight.vehicle.name], f"horizontal RMS {rms:.3f} m over one loop"
     # the tracker's own tracking_error says the same (it measures against the same reference)
     reported = np.array([m.horizontal for m in list(ros.errors) if start <= stamp(m) <= end])
     assert reported.size > 10 * trajectory.period
@@ -469,10 +477,9 @@ def test_replan_is_flown_without_a_jump(tracking):
     errors = flight.horizontal_errors(switch - 3.0, end)
     rms = float(np.sqrt(np.mean(errors**2)))
     flight.metrics["replan_rms_m"] = round(rms, 3)
-    # ArduPilot and sitl_vehicle stay within the loop's 1 m through the switch and the
-    # transition; PX4 SIH, whose ~0.45 s lag the constant setpoint lead only partly makes up
-    # in the transition's turns, measured 0.73-1.13 m there (its loop: 0.72-0.93 m)
-    assert rms <= (1.0 if flight.vehicle.autopilot == "ardupilot" else 1.5), rms
+    # through the switch and the transition as on the loop (PX4: acceleration_feedforward
+    # auto makes up for its velocity loop's D term, SIH's drag and the tilt's lag)
+    assert rms <= REPLAN_RMS[flight.vehicle.name], rms
 
 
 def test_killed_tracker_stops_or_fails_safe(tracking):
@@ -533,8 +540,8 @@ def test_restarted_tracker_rejoins(flight):
     wait_for(lambda: time.time() > stamp(tracking) + 5.0, 20.0, what="5 s of tracking")
     errors = flight.horizontal_errors(stamp(tracking), stamp(tracking) + 5.0)
     flight.metrics["rejoin_rms_m"] = round(float(np.sqrt(np.mean(errors**2))), 3)
-    # right after an approach PX4's lag (~0.45 s) still shows; its loop bound is 1 m
-    assert np.sqrt(np.mean(errors**2)) <= (1.0 if vehicle.rejoins_without_auto_start else 2.0)
+    # right after an approach: the drag estimate starts again from nothing on the new link
+    assert np.sqrt(np.mean(errors**2)) <= 1.0
 
 
 def test_plan_above_the_speed_limit_is_refused(tracking):
