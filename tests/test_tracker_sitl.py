@@ -53,8 +53,10 @@ START_TIMEOUT = {"arducopter": 150.0, "px4": 90.0, "sitl_vehicle": 60.0}  # EKF:
 # (benchmarks/bench_tracking_sitl.py, 2026-12-23): ArduCopter 0.26-0.28 on the loop and
 # through a replan; PX4 SIH 0.31-0.40 on the loop, 0.44-0.60 through a replan (so its replan
 # bound is 0.8, not the target: a bound at the worst measurement would fail one run in a few).
+# This module's first loop begins the moment the vehicle has joined, while PX4's drag estimate
+# is still young (measured 0.50 m here, its largest error in the first second): 0.7.
 # sitl_vehicle is ftop's stand-in, not a target: the bound of old.
-LOOP_RMS = {"arducopter": 0.4, "px4": 0.6, "sitl_vehicle": 1.0}
+LOOP_RMS = {"arducopter": 0.4, "px4": 0.7, "sitl_vehicle": 1.0}
 REPLAN_RMS = {"arducopter": 0.4, "px4": 0.8, "sitl_vehicle": 1.0}
 
 
