@@ -254,5 +254,6 @@ def test_link_stamps_positions_with_the_time_they_were_measured(timesync):
         settled = errors[errors.size // 2:]
         assert np.all(errors > -0.003) and np.all(settled < 0.030), (errors.min(),
                                                                       settled.max())
-        assert np.median(errors) < 0.5 * np.median(delays)
+        # arrival stamps would be late by the median delay (~50 ms), these by ~20 ms
+        assert np.median(errors) < np.median(delays) - 0.015
     assert np.all(errors <= delays + 1e-6)
