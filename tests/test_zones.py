@@ -438,3 +438,20 @@ def test_a_bend_too_sharp_for_its_speed_slows_that_link():
     order = list(result.order)
     for slowdown in slowed:  # the link leaving that POI is flown at the slower speed
         assert result.link_speeds[order.index(slowdown.poi_id)] == pytest.approx(slowdown.speed)
+
+
+@settings(max_examples=60, deadline=None)
+@given(star_polygons, st.lists(st.tuples(st.floats(-60, 60), st.floats(-60, 60)), min_size=1,
+                               max_size=40))
+def test_triangles_of_a_keep_out_cover_it(star, points):
+    polygon = _star(*star)
+    pieces = g2.triangulate(polygon)
+    assert sum(abs(g2.signed_area(t)) for t in pieces) >= abs(g2.signed_area(polygon)) * (
+        1 - 1e-9)
+    pts = np.array(points)
+    inside = _winding_inside(pts, polygon) & (_edge_distance(pts, polygon) > 1e-6)
+    covered = np.zeros(pts.shape[0], dtype=bool)
+    for piece in pieces:
+        normals, offsets = g2.halfplanes(piece)
+        covered |= np.all(pts @ normals.T <= offsets[None, :] + 1e-9, axis=1)
+    assert np.all(covered[inside])

@@ -170,7 +170,11 @@ def inflate_convex(polygon: np.ndarray, radius: float, sides: int = DISC_SIDES) 
 
 
 def triangulate(polygon: np.ndarray) -> list[np.ndarray]:
-    """Triangles (CCW (3, 2) arrays) of a simple polygon by ear clipping (O(n^3) worst case)."""
+    """Convex pieces covering a simple polygon: triangles by ear clipping (O(n^3) worst case).
+
+    CCW (3, 2) arrays; should round-off leave no ear, the rest is covered by its convex hull
+    (a piece that covers more than the polygon, never less: keep-outs stay conservative).
+    """
     p = np.asarray(polygon, dtype=float)
     if signed_area(p) < 0:
         p = p[::-1]
@@ -197,8 +201,9 @@ def triangulate(polygon: np.ndarray) -> list[np.ndarray]:
             triangles.append(np.array([a, b, c]))
             del index[k]
             break
-        else:  # only flat corners left (collinear points): drop one
-            del index[0]
+        else:  # no ear found (round-off on near-collinear vertices): cover what is left
+            triangles.append(convex_hull(p[index]))  # by its hull, larger, never smaller
+            return triangles
     if len(index) == 3:
         tri = p[index]
         if abs(signed_area(tri)) > eps:
