@@ -93,20 +93,26 @@ def _allowed_distance(points, data):
 
 
 def _sample_plan(plan_json, step):
-    """Positions (n, 3) of the loop in plan.json every ``step`` s (scipy BSpline, lines)."""
+    """Positions (n, 3) of the loop in plan.json every ``step`` s from 0 (scipy BSpline, lines)."""
     trajectory = plan_json["trajectory"]
-    out = []
-    for segment in trajectory["segments"]:
-        local = np.arange(0.0, segment["duration"], step)
+    segments = trajectory["segments"]
+    times = np.arange(0.0, trajectory["period"], step)
+    starts = np.array([segment["start_time"] for segment in segments])
+    which = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1)
+    out = np.empty((times.size, 3))
+    for k in np.unique(which):
+        segment, mask = segments[int(k)], which == k
+        local = times[mask] - segment["start_time"]
         if segment["type"] == "line":
-            out.append(np.array(segment["start"]) + local[:, None] * np.array(segment["velocity"]))
+            out[mask] = np.array(segment["start"]) + local[:, None] * np.array(
+                segment["velocity"])
         else:
             points = np.array(segment["control_points"])
             dt = segment["knot_spacing"]
             knots = (np.arange(len(points) + 4) - 3) * dt
-            out.append(BSpline(knots, points, 3, extrapolate=False)(
-                np.clip(local, 0.0, (len(points) - 3) * dt)))
-    return np.concatenate(out)
+            out[mask] = BSpline(knots, points, 3, extrapolate=False)(
+                np.clip(local, 0.0, (len(points) - 3) * dt))
+    return out
 
 
 def _check_flown(data, result):
@@ -118,9 +124,14 @@ def _check_flown(data, result):
     assert sampled >= clearance * (1 - 1e-6), sampled
     reported = as_json["stats"]["zones"]["clearance_min_m"]
     assert reported == pytest.approx(sampled, abs=clearance / 50)
-    # the loop is closed and continuous (no jump at a link around a zone)
-    jumps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-    assert jumps.max() <= data["vehicle"]["v_max"] * 0.002 * (1 + 1e-6)
+    # continuous and within the limits everywhere, also where a bent link meets a region:
+    # speed and acceleration by finite differences of the sampled positions (closed loop)
+    vehicle = data["vehicle"]
+    wrapped = np.concatenate([positions[-1:], positions, positions[:1]])
+    speed = np.linalg.norm(np.diff(wrapped, axis=0), axis=1) / 0.002
+    accel = np.linalg.norm(np.diff(wrapped, n=2, axis=0), axis=1) / 0.002 ** 2
+    assert speed[1:-1].max() <= vehicle["v_max"] * (1 + 1e-6)
+    assert accel[1:-1].max() <= vehicle["a_max"] * 1.01 + 0.05
     return as_json
 
 
