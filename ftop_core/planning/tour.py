@@ -12,6 +12,10 @@ Two jobs live here:
 * :func:`tour_geometry` -- for a given order, the optimal exit point of each disc and entry point
   of the next one (Eq. 20), the interpoint link lengths and travel times (Eq. 21) that make up the
   interpoint segments of the trajectory decomposition (Eq. 22).
+* With zones (:mod:`.free_space`): :func:`visit_order_matrix`, the tour over the shortest free
+  path lengths (exact up to ``EXACT_MAX_N`` POIs), and :func:`path_tour_geometry`, whose links
+  follow the free paths (the same cancellation of the radii holds: a free disc is left and
+  entered radially along its path's first and last edge).
 
 Why the TSP is over the centres
 -------------------------------
