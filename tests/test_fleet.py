@@ -335,3 +335,70 @@ def test_unseparable_fleet_is_refused_and_altitude_layers_separate_it(field):
     heights = [v.plan.trajectory.position(np.linspace(0, 50, 11))[:, 2] for v in result.vehicles]
     assert np.allclose(heights[0], 20.0) and np.allclose(heights[1], 430.0)
     assert independent_min_distance_time(result) >= 400.0
+
+
+def test_plan_flies_a_given_visit_order():
+    problem = paper_scenario(10, 5, size=200.0)
+    reference = plan(problem, PlanOptions(workers=1))
+    index = {poi_id: k for k, poi_id in enumerate(problem.ids)}
+    given = tuple(index[poi_id] for poi_id in reference.order)
+    again = plan(problem, PlanOptions(workers=1, visit_order=given))
+    assert again.order == reference.order
+    assert again.max_variance == reference.max_variance
+    other = plan(problem, PlanOptions(workers=1, visit_order=tuple(range(10))))
+    assert other.order == tuple(problem.ids)
+    with pytest.raises(PlanningError, match="not an order of the problem's 10 POIs"):
+        plan(problem, PlanOptions(workers=1, visit_order=(0, 1, 2)))
+
+
+def test_partition_tours_keep_apart_where_a_single_cut_would_cross():
+    """A denser field: the planned trajectories stay apart over every relative phase.
+
+    The independent check flies every pair at random relative phases, densely in time.
+    """
+    problem = paper_scenario(60, 7, size=400.0)
+    result = plan_fleet(replace(problem, fleet=default_fleet(3, strategy="partition")),
+                        FleetOptions(workers=2))
+    assert result.closest.guaranteed >= 10.0
+    found = independent_min_distance_paths(result, np.random.default_rng(1), offsets=25)
+    assert found >= result.closest.guaranteed
+
+
+def test_each_vehicle_flies_within_its_own_limits(field):
+    slow = FleetVehicle("slow", "/slow", v_max=6.0, a_max=5.0, altitude=45.0)
+    fast = FleetVehicle("fast", "/fast")
+    fleet = Fleet((slow, fast), strategy="partition")
+    result = plan_fleet(replace(field, fleet=fleet), FleetOptions(workers=1))
+    by_id = {entry.vehicle.id: entry.plan for entry in result.vehicles}
+    assert (by_id["slow"].v_max, by_id["slow"].a_max) == (6.0, 5.0)
+    assert (by_id["fast"].v_max, by_id["fast"].a_max) == (16.0, 17.3)
+    assert np.allclose(by_id["slow"].trajectory.position(np.linspace(0, 30, 7))[:, 2], 45.0)
+    speed = np.linalg.norm(by_id["slow"].trajectory.sample(
+        np.linspace(0, by_id["slow"].loop_time, 2000)).velocity, axis=1)
+    assert speed.max() <= 6.0 * (1 + 1e-6)
+    # the slow vehicle gets the smaller share of the work
+    assert len(by_id["slow"].poi_ids) < len(by_id["fast"].poi_ids)
+    shared = plan_fleet(replace(field, fleet=replace(fleet, strategy="shared")),
+                        FleetOptions(workers=1))
+    assert all((e.plan.v_max, e.plan.a_max) == (6.0, 5.0) for e in shared.vehicles)
+
+
+def test_fleet_parts_keep_the_problems_zones(field):
+    from ftop_core.planning.zones import KeepOut, Zones
+
+    middle = field.centres_xy.mean(axis=0)
+    # a mast between the POIs: no disc overlaps it (the planner refuses such a problem)
+    gap = np.hypot(*(field.centres_xy - middle).T) - field.radii
+    radius = float(min(gap.min() - 6.0, 15.0))
+    assert radius > 2.0
+    zones = Zones(keep_out=(KeepOut("mast", center=tuple(middle), radius=radius),),
+                  clearance_m=2.0)
+    problem = replace(field, zones=zones, fleet=default_fleet(2, strategy="partition"))
+    result = plan_fleet(problem, FleetOptions(workers=1))
+    shared = plan_fleet(replace(problem, fleet=default_fleet(2, strategy="shared")),
+                        FleetOptions(workers=1))
+    for entry in result.vehicles + shared.vehicles:
+        assert "zones" in entry.plan.stats  # each vehicle's plan() saw the zones
+        xy = entry.plan.trajectory.position(np.linspace(0, entry.plan.loop_time, 4000))[:, :2]
+        distance = np.hypot(*(xy - middle).T) - radius  # independent of the planner's
+        assert distance.min() >= 2.0 - 1e-6

@@ -147,6 +147,9 @@ class PlanOptions:
             1: in this process.
         compare_without_zones: with zones, also plan the problem without them and report
             its loop time (``stats["zones"]["loop_time_without_zones_s"]``).
+        visit_order: the visit order to fly (indices of the problem's POIs, each once)
+            instead of the tour heuristic's (a fleet's partition gives each vehicle the tour
+            its separation was checked on); None: the heuristic's.
     """
 
     observations: str = "exact"
@@ -159,6 +162,7 @@ class PlanOptions:
     fallback_fractions: tuple[float, ...] = (0.75, 0.5, 0.35, 0.25)
     workers: int | None = None
     compare_without_zones: bool = True
+    visit_order: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.observations not in ("exact", "gka"):
@@ -927,12 +931,21 @@ def plan(
         tour_progress(0.0)
         detours: Detours | None = None
         if problem.zones is None:
-            order = visit_order(problem.centres_xy, seed=options.tour_seed,
-                                progress=tour_progress,
-                                map_parts=_tour_parts_in(pool, len(problem.pois),
-                                                         lambda: report("tour", tour_done[0])))
+            if options.visit_order is not None:
+                order = np.array(options.visit_order, dtype=np.intp)
+                if sorted(order.tolist()) != list(range(len(problem.pois))):
+                    raise PlanningError("PlanOptions.visit_order: not an order of the problem's "
+                                        f"{len(problem.pois)} POIs")
+            else:
+                order = visit_order(
+                    problem.centres_xy, seed=options.tour_seed, progress=tour_progress,
+                    map_parts=_tour_parts_in(pool, len(problem.pois),
+                                             lambda: report("tour", tour_done[0])))
             geometry = tour_geometry(problem.centres_xy, problem.radii, order)
         else:
+            if options.visit_order is not None:
+                raise PlanningError("PlanOptions.visit_order: not supported with zones (the "
+                                    "tour follows the free paths)")
             geometry, detours, free_discs = _zoned_tour(problem, options)
         report("tour", 1.0)
         tour_time = time.perf_counter() - started
