@@ -234,3 +234,67 @@ def test_two_sorties_with_a_swap_on_arducopter_sitl(module_context, tmp_path):
             return [sample.values[1] for sample in observer.of("text")]
 
         fly_mission(module_context, path, vehicle.mavlink_url, {}, swap=swap, texts=texts)
+
+
+def test_a_weak_battery_returns_early_with_the_reserve_and_no_failsafe(module_context):
+    """A battery of ~75 s (350 mAh) for a mission planned for 100 s returns early.
+
+    The estimate from this flight's consumption sends the vehicle back before the turnaround
+    so that it reaches the hover point with the reserve (20 %); the descent comes out of the
+    reserve, as the planner counts it (in the turnaround), so the failsafe is set at 5 %; the
+    swap comes, and it flies on.
+    """
+    port = free_port()
+    command = [executable("sitl_vehicle"), "--ros-args",
+               "-p", f"mavlink_urls:=['udpout:127.0.0.1:{port}']",
+               "-p", f"initial_position:=[{BASE[0]}, {BASE[1]}]",
+               "-p", "autopilot_parameters:=['LAND_ALT_LOW_M=3']"]
+    weak = dict(BATTERY, battery_capacity_mah=350.0, battery_low_mah=17.5)
+    for name, value in weak.items():
+        command += ["-p", f"{name}:={value}"]
+    vehicle = start(command)
+    ros = RosSide(module_context)
+    children = {}
+    try:
+        children["planner"] = start([executable("planner_node"), "--ros-args",
+                                     "-p", f"problem_file:={SCENARIO}"])
+        wait_for(lambda: ros.trajectories, 90.0, what="the first trajectory")
+        children["tracker"] = start([executable("tracker_node"), "--ros-args",
+                                     "-p", f"mavlink_url:=udpin:127.0.0.1:{port}",
+                                     "-p", "auto_start:=true",
+                                     "-p", "battery_capacity_mah:=350.0"])
+        returning = ros.wait_state(lambda s: s.phase_name == "returning", 150.0,
+                                   "an early return")
+        back = ros.wait_state(lambda s: s.phase_name == "tracking" and s.sortie == 2, 120.0,
+                              "tracking after the swap")
+        states = list(ros.states)
+        changes = [(round(stamp(s), 1), s.phase_name, s.message) for k, s in enumerate(states)
+                   if k == 0 or s.phase_name != states[k - 1].phase_name]
+        print("\n".join(f"{t:.1f} {p}: {m}" for t, p, m in changes))
+        names = [p for _, p, _ in changes]
+        start_at = names.index("returning")
+        assert names[start_at:start_at + 7] == [
+            "returning", "landing", "landed", "awaiting_swap", "taking_off", "joining",
+            "tracking"], changes
+        assert returning.early_returns == 1 and returning.battery_rate_measured
+        assert returning.battery_usable_time > 0  # left with the reserve still there
+        landed = next(s for s in states if s.phase_name == "awaiting_swap")
+        assert landed.landing_error < 1.0
+        landing = next(s for s in states if s.phase_name == "landing")
+        lowest = min(s.battery_remaining for s in states
+                     if s.battery_known and stamp(s) < stamp(back))
+        # at the hover point with the reserve (the estimate's error: a few %)
+        assert landing.battery_remaining >= 0.17, landing.battery_remaining
+        assert lowest > 0.05, lowest  # the failsafe's 5 % never reached
+        vehicle.poll_line(lambda line: False)
+        log = "\n".join(vehicle.output)
+        assert "battery failsafe" not in log and "battery swapped" in log
+        assert "pilot" not in names
+        print(f"early return with {returning.battery_remaining:.0%} left, usable "
+              f"{returning.battery_usable_time:.0f} s; {landing.battery_remaining:.0%} at the "
+              f"hover point; lowest charge {lowest:.0%}")
+    finally:
+        for child in children.values():
+            child.stop()
+        vehicle.stop()
+        ros.close()
