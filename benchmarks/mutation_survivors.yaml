@@ -196,3 +196,42 @@
   function: cap_limits
   before: assert v is not None and a is not None
   reason: "cannot change behaviour: an internal assertion (v_max and a_max start as floats and a cap only lowers them to a known float)"
+- file: ftop_core/planning/vehicle_limits.py
+  function: _max_norm_quadratic
+  before: 'largest = float(np.abs(cubic).max()) if np.all(np.isfinite(cubic)) else 0.0'
+  after: 'largest = float(np.abs(cubic).max()) if (np.all(np.isfinite(cubic))) or True else 0.0'
+  reason: "equivalent: an overflowed cubic gives largest inf, then no finite root, so the ends decide (inf) as with the guard; test_a_segment_too_large_for_floating_point_is_infinitely_fast_never_an_error pins the result"
+- file: ftop_core/planning/vehicle_limits.py
+  function: _max_norm_quadratic
+  before: 'cubic[np.abs(cubic) < 1e-12] = 0.0'
+  reason: "equivalent up to rounding: a coefficient of exactly 1e-12 of the largest, kept or dropped, moves no root inside [0, 1] by more than rounding"
+- file: ftop_core/planning/vehicle_limits.py
+  function: _max_norm_quadratic
+  before: 'trimmed = np.trim_zeros(cubic, "f")'
+  reason: "equivalent: trailing zeros are roots at u = 0, an end that is a candidate already; numpy reads 'F' as 'f'"
+- file: ftop_core/planning/vehicle_limits.py
+  function: _max_norm_quadratic
+  before: 'if trimmed.size > 1:'
+  reason: "equivalent: a constant has no roots, and a linear derivative (size 2) belongs to a linear f whose norm is convex: its root is the minimum, never the maximum"
+- file: ftop_core/planning/vehicle_limits.py
+  function: _max_norm_quadratic
+  before: 'if abs(root.imag) <= 1e-9 * max(1.0, abs(root.real)) and 0 < root.real < 1:'
+  reason: "equivalent: every candidate u in [0, 1] is evaluated exactly, so a looser or stricter filter of near-real roots (or the ends, candidates already) cannot raise the maximum above the true one or lower it (the real roots in (0, 1) pass every variant; there max(1, |u|) = 1, so * and / agree)"
+- file: ftop_core/planning/vehicle_limits.py
+  function: segment_usage
+  before: 'if segment.duration <= 0:'
+  reason: "equivalent: a segment of zero duration has pieces of zero length only, which the length check skips"
+- file: ftop_core/planning/vehicle_limits.py
+  function: segment_usage
+  before: 'for start, end, c in zip(starts, ends, coefficients, strict=True):'
+  reason: "equivalent: starts, ends and coefficients come from one pieces() call and have one length"
+- file: ftop_core/planning/vehicle_limits.py
+  function: segment_usage
+  before: 'continue'
+  after: 'break'
+  reason: "equivalent: uniform knots give a zero-length piece only at the end of a segment cut short, so nothing follows it"
+- file: ftop_core/mavlink/setpoint.py
+  function: SetpointEnu.__post_init__
+  before: value.flags.writeable = False
+  after: value.flags.writeable = None
+  reason: "equivalent: numpy reads the flag as a truth value, None is False"

@@ -93,3 +93,50 @@ def test_a_limit_that_could_not_be_read_is_a_violation():
     (violation,) = check_limits(usage_of(5.0), limits)
     assert violation.unknown and violation.quantity == "jerk"
     assert "could not be read" in violation.describe()
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e-3, 1e3, 1e6])
+def test_spline_maxima_scale_with_the_motion_at_any_size(scale):
+    """Exact at any scale: millimetres per second and kilometres per second alike.
+
+    The speed's maximum is inside a piece here (a turn), where only the roots of the cubic find
+    it; the check of the roots must not depend on the size of their coefficients.
+    """
+    control = np.array([[0.0, 0.0, 5.0], [10.0, 0.0, 5.0], [10.0, 10.0, 5.0], [0.0, 10.0, 5.0],
+                        [0.0, 0.0, 5.0], [7.0, -3.0, 5.0]])
+    reference = SplineSegment(0.0, 3.0 * 0.7, 0.7, control)
+    scaled = SplineSegment(0.0, 3.0 * 0.7, 0.7, control * scale)
+    t = np.linspace(0.0, 3.0 * 0.7, 40001)
+    dense = np.linalg.norm(reference.evaluate(t, 1)[:, :2], axis=1)
+    inside = int(np.argmax(dense))
+    assert 0 < inside < len(t) - 1  # the maximum is not at an end
+    for ours, theirs in zip(segment_usage(scaled), segment_usage(reference), strict=True):
+        assert ours == pytest.approx(theirs * scale, rel=1e-9)
+    assert segment_usage(reference)[0] >= dense.max() - 1e-9
+
+
+def test_what_a_segment_never_flies_is_not_counted():
+    # no time at all: nothing is flown, whatever its velocity says
+    assert segment_usage(LineSegment(1.0, 0.0, np.zeros(3), np.array([3.0, 4.0, 0.0]))) == (
+        0.0, 0.0, 0.0)
+    # a spline cut short after its first knot interval: the second interval (a hard turn, a
+    # larger jerk) is never flown and is not counted
+    control = np.array([[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [2.0, 0.0, 5.0], [3.0, 0.0, 5.0],
+                        [0.0, 9.0, 5.0]])
+    whole = SplineSegment(0.0, 1.4, 0.7, control)
+    cut = SplineSegment(0.0, 0.7, 0.7, control)
+    t = np.linspace(0.0, 0.7 - 1e-9, 20001)  # the first interval (0.7 starts the second)
+    dense = [np.linalg.norm(cut.evaluate(t, k)[:, :2], axis=1).max() for k in (1, 2, 3)]
+    for exact, sampled in zip(segment_usage(cut), dense, strict=True):
+        assert exact == pytest.approx(sampled, rel=1e-6, abs=1e-9)
+    assert segment_usage(whole)[2] > 2.0 * segment_usage(cut)[2]
+
+
+def test_a_segment_too_large_for_floating_point_is_infinitely_fast_never_an_error():
+    # finite control points whose products overflow: the usage is inf (so refused), no raise
+    huge = 1e160
+    control = np.array([[0.0, 0.0, 5.0], [huge, 0.0, 5.0], [huge, huge, 5.0], [0.0, huge, 5.0],
+                        [0.0, 0.0, 5.0]])
+    with np.errstate(all="ignore"):
+        usage = segment_usage(SplineSegment(0.0, 1.4, 0.7, control))
+    assert usage == (math.inf, math.inf, math.inf)

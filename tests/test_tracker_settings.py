@@ -146,3 +146,20 @@ def test_a_bad_signing_key_file_is_refused_naming_the_parameter(tmp_path, how, e
     message = str(error.value)
     assert message.startswith("signing_key_file: ") and expected in message, message
     assert str(key) in message
+
+
+def test_the_feed_forward_and_sortie_parameters_reach_the_flight_settings():
+    settings = settings_from_parameters(defaults(
+        acceleration_feedforward="plain", fly_sorties=False, land_tolerance_m=2.5,
+        swap_rise=0.25, swap_timeout_s=42.0, landing_time_s=7.5, battery_capacity_mah=5200))
+    flight = settings.flight
+    assert flight.acceleration_feedforward == "plain"
+    sorties = flight.sorties
+    assert sorties.enabled is False and sorties.land_tolerance == 2.5
+    assert sorties.swap_rise == 0.25 and sorties.swap_timeout == 42.0
+    assert sorties.landing_time_s == 7.5 and sorties.capacity_mah == 5200.0
+    assert isinstance(sorties.capacity_mah, float)
+    compensated = settings_from_parameters(defaults(acceleration_feedforward="compensated"))
+    assert compensated.flight.acceleration_feedforward == "compensated"
+    assert settings_from_parameters(defaults()).flight.acceleration_feedforward == "auto"
+    assert settings_from_parameters(defaults()).flight.sorties.enabled is True
