@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import fcntl
+import functools
 import math
 import random
 import sys
@@ -103,8 +104,8 @@ def realtime_lock():
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-def fly(autopilot: str, seed: int, context) -> dict[str, object]:
-    """One flight; its numbers."""
+def fly(autopilot: str, seed: int, context, wind: float = 0.0) -> dict[str, object]:
+    """One flight; its numbers (``wind``: ArduCopter's simulated wind, m/s from the north-east)."""
     import test_tracker_sitl as chain
     from vehicles import BACKENDS, Observer
 
@@ -113,8 +114,13 @@ def fly(autopilot: str, seed: int, context) -> dict[str, object]:
 
     points, moved = layout(seed)
     launcher = BACKENDS[BACKEND[autopilot]][0]
+    if wind > 0.0:
+        if autopilot != "arducopter":
+            raise ValueError("--wind: only the ArduCopter SITL simulates wind here")
+        launcher = functools.partial(launcher, parameters={
+            "SIM_WIND_SPD": wind, "SIM_WIND_DIR": 45.0, "SIM_WIND_TURB": wind / 5.0})
     scratch = Path(tempfile.mkdtemp(prefix=f"bench_{autopilot}_{seed}_"))
-    result: dict[str, object] = {"autopilot": autopilot, "seed": seed}
+    result: dict[str, object] = {"autopilot": autopilot, "seed": seed, "wind_m_s": wind}
     with launcher(scratch) as vehicle, Observer(vehicle.observer_url) as observer:
         ros = chain.RosSide(context)
         session = chain.Flight(vehicle, observer, ros, scratch)
@@ -184,6 +190,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--autopilots", default="px4,arducopter")
+    parser.add_argument("--wind", type=float, default=0.0,
+                        help="ArduCopter SITL wind, m/s (SIM_WIND_SPD; direction 45 deg, "
+                             "turbulence a fifth of it)")
     args = parser.parse_args()
     isolate_ros_environment()
     ensure_ament_prefix_path()
@@ -198,7 +207,7 @@ def main() -> int:
             for seed in args.seeds:
                 with realtime_lock():
                     try:
-                        row = fly(autopilot, seed, context)
+                        row = fly(autopilot, seed, context, args.wind)
                     except Exception as error:  # noqa: BLE001 - reported, the next flight runs
                         row = {"autopilot": autopilot, "seed": seed,
                                "error": str(error)[:300]}
