@@ -2,7 +2,9 @@
 #
 #   make test      venv + messages + package install + lint + pytest (what CI runs)
 #   make demo      fly a whole monitoring mission over MAVLink and report on it (ftop_demo);
-#                  AUTOPILOT=arducopter flies a real ArduCopter SITL; DEMO_ARGS="..." for more
+#                  AUTOPILOT=arducopter flies a real ArduCopter SITL; ENDURANCE=S sorties of a
+#                  battery of S s (landing, swap, rejoin; e.g. ENDURANCE=100 DEMO_ARGS="--scenario
+#                  config/scenarios/demo_sorties.yaml"); DEMO_ARGS="..." for more
 #   make venv      .venv with the pinned wheels of requirements-dev.txt
 #   make msgs      build and install msg_defs/ (ament_cmake package ftop_msgs) into .venv
 #   make install   pip install this package (ftop_core + ftop_ros, non-editable) into .venv
@@ -61,8 +63,9 @@ pytest: install
 # The demo sets up what is missing (venv, messages, package), then flies (about 3 minutes).
 AUTOPILOT ?= sitl_vehicle
 DEMO_ARGS ?=
+ENDURANCE ?= 0
 demo: install
-	$(VENV)/bin/ftop_demo --autopilot $(AUTOPILOT) $(DEMO_ARGS)
+	$(VENV)/bin/ftop_demo --autopilot $(AUTOPILOT) --endurance $(ENDURANCE) $(DEMO_ARGS)
 
 venv: $(STAMPS)/venv
 msgs: $(STAMPS)/msgs

@@ -25,6 +25,19 @@ flown for the loops asked. Then it stops every process (the tracker holds positi
 computes), prints it, writes ``report.json``, ``mission.png`` and ``processes.log`` into
 ``--output``, and exits 0 only when the mission met its plan (1 when it did not, 2 for bad
 arguments, 130 on Ctrl-C, which stops everything cleanly too).
+
+With ``--endurance S`` (``make demo ENDURANCE=S``) the mission has sorties of a battery of S s
+(planner_node's ``endurance_s``, ``turnaround_s`` from ``--turnaround``; the scenario's base,
+else the origin): the vehicle starts on the base with a simulated battery sized for the
+endurance (sitl_vehicle: 15 A hover, capacity ``1.5 S`` s of hover, a failsafe at 5 %; swapped
+8 s after landing and disarming), lands at each turnaround, waits for the swap, takes off and
+rejoins, and the demo stops ``--sorties`` swaps later. No replan. The report adds the sorties:
+each gap (from the landing to tracking again), the swaps, early returns and schedule shifts,
+the planner's bound over the mission cycle next to the continuous loop's, and the estimator's
+worst variance per POI against the cycle bound (+5 %); the mission met its plan when the swaps
+came, the mode never changed under the tracker (no ``pilot``: no autopilot failsafe) and the
+variances are within the cycle bound. The loop criteria of the report (loops flown while
+tracking) do not apply to a mission with sorties and are shown for information only.
 """
 
 from __future__ import annotations
@@ -32,6 +45,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -41,6 +55,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ftop_core.evaluation.mission import MissionCriteria, format_report, report_json
 from ftop_core.planning.problem import Problem, ProblemError, load_problem
@@ -96,6 +112,9 @@ class _Progress:
     trajectories: dict[int, Any] = field(default_factory=dict)  # id -> first message
     last_state: Any = None
     worst_variance: float | None = None
+    states: list[Any] = field(default_factory=list)  # every TrackerState (sorties)
+    first_seen: dict[str, int] = field(default_factory=dict)  # POI -> first observation, ns
+    worst: dict[str, float] = field(default_factory=dict)  # POI -> worst prior variance after
 
 
 class _Monitor:
@@ -127,6 +146,7 @@ class _Monitor:
 
     def _on_state(self, message: Any) -> None:
         self.data.last_state = message
+        self.data.states.append(message)
         name = message.phase_name
         if not self.data.phases or self.data.phases[-1][1] != name:
             self.data.phases.append((stamp_ns(message.header), name))
@@ -137,6 +157,13 @@ class _Monitor:
     def _on_estimates(self, message: Any) -> None:
         if message.estimates:
             self.data.worst_variance = max(e.prior_variance for e in message.estimates)
+        t = stamp_ns(message.header)
+        for estimate in message.estimates:
+            if estimate.observations_current_loop > 0 or estimate.last_observed.sec > 0:
+                self.data.first_seen.setdefault(estimate.id, t)
+            if estimate.id in self.data.first_seen and t > self.data.first_seen[estimate.id]:
+                self.data.worst[estimate.id] = max(self.data.worst.get(estimate.id, 0.0),
+                                                   float(estimate.prior_variance))
 
     def now_ns(self) -> int:
         """The demo node's clock, ns."""
@@ -178,7 +205,22 @@ def _node_command(executable: str, node: str, params_file: Path,
             "--params-file", str(params_file), *ros_args(parameters)[1:]]
 
 
-def _vehicle_spec(args: argparse.Namespace, params_file: Path, work: Path) -> ProcessSpec:
+def _sortie_vehicle(args: argparse.Namespace, problem: Problem) -> dict[str, object]:
+    """sitl_vehicle's overrides for a mission with sorties: on the base, a battery."""
+    if not args.endurance:
+        return {}
+    base = problem.endurance.base if problem.endurance is not None else np.zeros(3)
+    hover_current = 15.0
+    # 1.5 endurance_s of hover: ~1.3 endurance_s at the demo's speeds, so that a sortie, the
+    # take-off before it and the landing after it fit with the reserve
+    capacity = 1.5 * args.endurance * hover_current / 3.6
+    return {"initial_position": [float(base[0]), float(base[1])],
+            "battery_capacity_mah": capacity, "battery_hover_current_a": hover_current,
+            "battery_swap_after_s": 8.0, "battery_low_mah": 0.05 * capacity}
+
+
+def _vehicle_spec(args: argparse.Namespace, params_file: Path, work: Path,
+                  problem: Problem | None = None) -> ProcessSpec:
     if args.autopilot == "arducopter":
         binary = find_arducopter(args.arducopter)
         assert binary is not None  # checked by main
@@ -191,8 +233,10 @@ def _vehicle_spec(args: argparse.Namespace, params_file: Path, work: Path) -> Pr
         if defaults.is_file():
             command[1:1] = ["--defaults", str(defaults)]
         return ProcessSpec("arducopter", command, cwd=str(scratch), stop_timeout=5.0)
+    overrides = _sortie_vehicle(args, problem) if problem is not None else {}
     return ProcessSpec("sitl_vehicle",
-                       _node_command("sitl_vehicle", "sitl_vehicle", params_file),
+                       _node_command("sitl_vehicle", "sitl_vehicle", params_file,
+                                     overrides or None),
                        stop_timeout=5.0)
 
 
@@ -200,11 +244,14 @@ def _node_specs(
     args: argparse.Namespace, problem_file: Path, params_file: Path
 ) -> list[ProcessSpec]:
     problem = {"problem_file": str(problem_file)}
+    planner = dict(problem)
+    if args.endurance:
+        planner.update(endurance_s=float(args.endurance), turnaround_s=float(args.turnaround))
     return [
         ProcessSpec("tracker", _node_command("tracker_node", "tracker_node", params_file),
                     stop_timeout=20.0),
         ProcessSpec("planner", _node_command("planner_node", "planner_node", params_file,
-                                             problem)),
+                                             planner)),
         ProcessSpec("estimator", _node_command("estimator_node", "estimator_node",
                                                params_file, problem)),
         ProcessSpec("field", _node_command("synthetic_field", "synthetic_field", params_file,
@@ -245,7 +292,8 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = Path(args.scenario)
     problem = load_problem(scenario)
-    replan = None if args.replan in (None, "", "none") else load_problem(args.replan)
+    replan = None if args.replan in (None, "", "none") or args.endurance else load_problem(
+        args.replan)
     output = Path(args.output)
     output.mkdir(parents=True, exist_ok=True)
     bag = output / "bag"
@@ -272,7 +320,7 @@ def run(args: argparse.Namespace) -> int:
         recorder = launcher.start(_recorder_spec(params_file, bag))
         if not recorder.wait_for_output(lambda line: "recording " in line, 30.0):
             raise RuntimeError(f"the recorder did not start within 30 s; see {log}")
-        launcher.start(_vehicle_spec(args, params_file, output))
+        launcher.start(_vehicle_spec(args, params_file, output, problem))
         for spec in _node_specs(args, scenario, params_file):
             launcher.start(spec)
         published_replan = replan is None
@@ -299,7 +347,13 @@ def run(args: argparse.Namespace) -> int:
                 print(f"[demo] {elapsed:5.0f} s: {loops[current]} loop(s) of trajectory "
                       f"{current} flown; changed POI set ({len(replan.pois)} POIs) sent: "
                       "replanning in flight", flush=True)
-            if replan is None:
+            if args.endurance:
+                state = data.last_state
+                done = state is not None and state.swaps >= args.sorties and (
+                    state.phase_name == "tracking") and any(
+                    p == "tracking" and t < stamp_ns(state.header) - 20 * _NS
+                    for t, p in data.phases[-1:])
+            elif replan is None:
                 done = current is not None and loops.get(current, 0) >= args.loops_before_replan
             else:
                 done = (published_replan and current is not None and current > replaced
@@ -334,6 +388,12 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_FAILED
     print(format_report(report, record), flush=True)
     summary = report_json(report, record)
+    met = report.met_plan
+    if args.endurance:
+        sorties = _sortie_report(monitor.data, args)
+        print(_format_sorties(sorties), flush=True)
+        summary["sorties"] = sorties
+        met = sorties["met_plan"]
     summary["record"] = str(bag)
     summary["process_exit_codes"] = codes
     (output / "report.json").write_text(json.dumps(summary, indent=1) + "\n", encoding="utf-8")
@@ -346,7 +406,71 @@ def run(args: argparse.Namespace) -> int:
     print(f"[demo] the same report from the record: ftop report {bag}{again}", flush=True)
     if unclean:
         print(f"[demo] processes that did not exit cleanly: {unclean}", flush=True)
-    return 0 if report.met_plan and not unclean else EXIT_FAILED
+    return 0 if met and not unclean else EXIT_FAILED
+
+
+def _sortie_report(data: _Progress, args: argparse.Namespace) -> dict[str, Any]:
+    """The sorties of the flight (from the tracker's states and the estimator's variances)."""
+    states = data.states
+    mission = next((m for m in data.trajectories.values() if m.has_mission), None)
+    gaps: list[dict[str, float]] = []
+    landing_at = None
+    for state in states:
+        t = stamp_ns(state.header) / _NS
+        if state.phase_name == "landing" and landing_at is None:
+            landing_at = t
+        elif state.phase_name == "tracking" and landing_at is not None:
+            gaps.append({"landing": landing_at, "tracking_again": t, "gap_s": t - landing_at})
+            landing_at = None
+    last = states[-1] if states else None
+    phases = {s.phase_name for s in states}
+    bound = dict(zip(mission.poi_ids, mission.peak_variance, strict=True)) if mission else {}
+    within = {poi: data.worst.get(poi, math.inf) <= value * 1.05 for poi, value in bound.items()}
+    report = {
+        "endurance_s": float(args.endurance),
+        "sortie_time_s": float(mission.sortie_time) if mission else None,
+        "loop_passes": int(mission.loop_passes) if mission else None,
+        "cycle_period_s": float(mission.period) if mission else None,
+        "turnaround_s": float(mission.turnaround_duration) if mission else None,
+        "cycle_bound": float(mission.max_variance) if mission else None,
+        "continuous_bound": float(mission.continuous_max_variance) if mission else None,
+        "peak_bound": bound,
+        "worst_variance": dict(data.worst),
+        "variance_within_bound": within,
+        "sorties": int(last.sortie) if last else 0,
+        "swaps": int(last.swaps) if last else 0,
+        "early_returns": int(last.early_returns) if last else 0,
+        "schedule_shift_s": float(last.schedule_shift) if last else 0.0,
+        "landing_error_m": float(last.landing_error) if last else math.nan,
+        "gaps": gaps,
+        "pilot_or_failsafe": "pilot" in phases,
+    }
+    report["met_plan"] = bool(mission and report["swaps"] >= args.sorties and within
+                              and all(within.values()) and not report["pilot_or_failsafe"])
+    return report
+
+
+def _format_sorties(report: dict[str, Any]) -> str:
+    lines = [f"sorties: {report['sorties']} flown, {report['swaps']} swap(s), "
+             f"{report['early_returns']} early return(s), schedule shifted "
+             f"{report['schedule_shift_s']:.1f} s; last landing "
+             f"{report['landing_error_m']:.2f} m from the base"]
+    if report["cycle_bound"] is not None:
+        lines.append(f"  plan: sorties of {report['sortie_time_s']:.0f} s ("
+                     f"{report['loop_passes']} passes), turnaround {report['turnaround_s']:.0f}"
+                     f" s, cycle {report['cycle_period_s']:.0f} s; bound over the cycle "
+                     f"{report['cycle_bound']:.4g} (continuous loop "
+                     f"{report['continuous_bound']:.4g})")
+    for gap in report["gaps"]:
+        lines.append(f"  gap: landing to tracking again {gap['gap_s']:.1f} s")
+    for poi, value in report["peak_bound"].items():
+        worst = report["worst_variance"].get(poi, math.nan)
+        lines.append(f"  {poi}: worst variance {worst:.4g} of bound {value:.4g} "
+                     f"({'ok' if report['variance_within_bound'][poi] else 'ABOVE'} within 5 %)")
+    lines.append("  no mode change under the tracker (no autopilot failsafe)"
+                 if not report["pilot_or_failsafe"] else "  the mode changed under the tracker")
+    lines.append(f"sorties met the plan: {'yes' if report['met_plan'] else 'no'}")
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -375,6 +499,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--progress-interval", type=float, default=5.0,
                         help="seconds between progress lines")
     parser.add_argument("--verbose", action="store_true", help="echo every process's output")
+    parser.add_argument("--endurance", type=float, default=0.0,
+                        help="fly sorties of a battery of this many seconds (0: one loop, no "
+                             "battery); the scenario's base, else the origin")
+    parser.add_argument("--turnaround", type=float, default=60.0,
+                        help="with --endurance: landing, swap and take-off, s")
+    parser.add_argument("--sorties", type=int, default=1,
+                        help="with --endurance: stop after this many battery swaps")
     return parser
 
 

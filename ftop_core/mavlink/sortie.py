@@ -16,7 +16,10 @@ window, with ``auto_start`` (the tracker arms and takes off by itself):
    its lowest value since the landing, or someone said the battery was swapped (the node's
    ``battery_swapped`` service). ``swap_overdue``: no swap within ``swap_timeout`` s: the
    vehicle stays landed and disarmed (only the service resumes it).
-4. The take-off is the controller's ``auto_start`` sequence (``taking_off``: mode, arm,
+4. The take-off starts when it brings the vehicle back to the hover point as the turnaround
+   ends (the last take-off's duration, 20 s before the first), not at once after the swap:
+   hovering there earlier would only drain the fresh battery. It is the controller's
+   ``auto_start`` sequence (``taking_off``: mode, arm,
    NAV_TAKEOFF or the PX4 climb), then the controller's join (``joining``) onto the trajectory.
    If the take-off would reach the trajectory after the end of the window, the schedule is
    shifted later by the delay (:meth:`SortieFlight.rejoin_schedule`): the trajectory is
@@ -154,6 +157,9 @@ class SortieFlight:
         self._mode_requested = -math.inf
         self._disarm_requested = -math.inf
         self._swap_reported = False
+        self._swapped: str | None = None  # how the swap was seen, until the take-off starts
+        self._takeoff_s = 20.0  # a take-off to the hover point takes this long (then measured)
+        self._takeoff_started: float | None = None
         self._rejoin = False
         self._message = ""
 
@@ -327,18 +333,33 @@ class SortieFlight:
             if vehicle.armed:
                 self._pilot(controller, vehicle, autopilot)
                 return
-            if self._swap_reported or (rose and self.phase == "awaiting_swap"):
-                how = "reported by the battery_swapped service" if self._swap_reported else (
-                    f"the charge rose from {self._lowest:.0%} to {remaining:.0%}")
+            if self._swapped is None and (
+                self._swap_reported or (rose and self.phase == "awaiting_swap")
+            ):
+                self._swapped = ("reported by the battery_swapped service"
+                                 if self._swap_reported else
+                                 f"the charge rose from {self._lowest:.0%} to {remaining:.0%}")
                 self._swap_reported = False
                 self.swaps += 1
                 self.sorties += 1
                 self._estimator.reset()
+            if self._swapped is not None:
+                # take off just in time to be back at the hover point when the turnaround
+                # ends (hovering there earlier only drains the fresh battery)
+                end = self._window_end if self._window_end is not None else now
+                takeoff_at = end - self._takeoff_s - config.rejoin_margin_s
+                if now < takeoff_at:
+                    self._message = (f"battery swapped ({self._swapped}): taking off in "
+                                     f"{takeoff_at - now:.0f} s for sortie {self.sorties}")
+                    controller.phase, controller._message = self.phase, self._message
+                    return
+                how, self._swapped = self._swapped, None
                 self.phase = None
                 self._rejoin = True
+                self._takeoff_started = now
                 controller._start_takeoff(obs, vehicle, autopilot, step)
-                controller._message = f"battery swapped ({how}): taking off for sortie " \
-                                      f"{self.sorties}"
+                controller._message = (f"battery swapped ({how}): taking off for sortie "
+                                       f"{self.sorties}")
                 return
             waited = now - self._since
             if self.phase == "awaiting_swap" and waited > config.swap_timeout:
@@ -374,6 +395,9 @@ class SortieFlight:
         if not self._rejoin:
             return schedule
         self._rejoin = False
+        if self._takeoff_started is not None:
+            self._takeoff_s = max(5.0, now - self._takeoff_started + 2.0)  # + the approach
+            self._takeoff_started = None
         end, mission = self._window_end, self._mission
         if end is None or mission is None:
             return schedule
