@@ -71,6 +71,7 @@ from std_srvs.srv import Trigger
 
 from ftop_core.mavlink.autopilot import AUTOPILOT_CHOICES
 from ftop_core.mavlink.connection import validate_url
+from ftop_core.mavlink.feedforward import FEEDFORWARD_MODES, Feedforward
 from ftop_core.mavlink.flight import EXIT_ACTIONS, PHASES, FlightConfig, TrackerStatus
 from ftop_core.mavlink.frames import (
     attitude_ned_to_enu_quaternion,
@@ -140,7 +141,14 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "frame_id": ("map", "ENU frame of trajectories, pose, setpoint (LOCAL_NED origin).", None,
                  True),
     "setpoint_lead_s": (0.0, "Send the trajectory's state this far ahead, s, to make up for "
-                        "the autopilot's response delay (0: none).", float_range(0.0, 2.0), False),
+                        "a response delay of the airframe (0: none; PX4 needs none: see "
+                        "acceleration_feedforward).", float_range(0.0, 2.0), False),
+    "acceleration_feedforward": ("auto", "auto (compensated on PX4, plain otherwise), plain "
+                                 "(the trajectory's acceleration as it is) or compensated "
+                                 "(horizontal (1 + MPC_XY_VEL_D_ACC) a + c v: PX4's velocity "
+                                 "loop D term on the measured acceleration and the airframe's "
+                                 "drag c, estimated in flight; see docs/flying.md).", None,
+                                 False),
     "setpoint_thread_priority": (0, "SCHED_FIFO priority of the MAVLink I/O thread that sends "
                                  "the setpoints, 1..99, so they leave on time when other "
                                  "processes saturate the CPU (needs CAP_SYS_NICE or an rtprio "
@@ -199,7 +207,8 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         ):
             raise ValueError(f"{name}: expected a finite number, got {value!r}")
     choices = {"autopilot": AUTOPILOT_CHOICES, "yaw_mode": YAW_MODES,
-               "limits_check": LIMIT_CHECK_MODES, "on_exit": EXIT_ACTIONS}
+               "limits_check": LIMIT_CHECK_MODES, "on_exit": EXIT_ACTIONS,
+               "acceleration_feedforward": FEEDFORWARD_MODES}
     for name, allowed in choices.items():
         if values[name] not in allowed:
             raise ValueError(f"{name}: {values[name]!r} is not one of {', '.join(allowed)}")
@@ -223,6 +232,7 @@ def settings_from_parameters(values: Mapping[str, Any]) -> TrackerSettings:
         yaw_mode=values["yaw_mode"],
         setpoint_period=1.0 / float(values["setpoint_rate_hz"]),
         setpoint_lead=float(values["setpoint_lead_s"]),
+        acceleration_feedforward=values["acceleration_feedforward"],
         sorties=SortieConfig(
             enabled=bool(values["fly_sorties"]),
             land_tolerance=float(values["land_tolerance_m"]),
@@ -284,6 +294,8 @@ class TrackerNode(Node):
         guard = LinkGuard(key, vehicle_system_id=settings.vehicle_system_id)
         del key
         self._security_logged: tuple | None = None
+        self._feedforward_logged: Feedforward | None = None
+        self._clock_logged: str | None = None
         self.tracker = Tracker(
             settings.mavlink_url,
             system_id=settings.system_id,
@@ -448,6 +460,8 @@ class TrackerNode(Node):
             self._last_position_time = telemetry.position_time
             self._publish_pose(record)
         self._publish_state(record, status)
+        self._log_feedforward()
+        self._log_clock(telemetry)
         self._publish_battery(record)
         limits = status.vehicle_limits
         if limits is not None and limits is not self._limits_published:
@@ -457,7 +471,13 @@ class TrackerNode(Node):
     def _publish_pose(self, record: TickRecord) -> None:
         telemetry, vehicle = record.telemetry, record.vehicle
         assert vehicle is not None and vehicle.position is not None
-        age = max(0.0, telemetry.time - (telemetry.position_time or telemetry.time))
+        # stamped when the autopilot measured it: its time_boot_ms mapped onto the link clock
+        # (ftop_core.mavlink.clock, TIMESYNC or the messages' own times), then onto the node
+        # clock by the age at this tick; the arrival time only where no mapping exists yet
+        measured = telemetry.position_measured
+        if measured is None:
+            measured = telemetry.position_time or telemetry.time
+        age = max(0.0, telemetry.time - measured)
         header = self._header(record.time - age)
         pose = PoseStamped(header=header)
         position = vehicle.position
@@ -554,6 +574,33 @@ class TrackerNode(Node):
         state.link_security = security.diagnosis(status.link_up)
         _fill_battery(state, status)
         self._state_pub.publish(state)
+
+    def _log_clock(self, telemetry: Any) -> None:
+        """Say where the pose stamps come from, when that changes (TIMESYNC, messages)."""
+        fit = telemetry.clock
+        source = None if fit is None else fit.source
+        if source == self._clock_logged:
+            return
+        self._clock_logged = source
+        if fit is not None:
+            self.get_logger().info(
+                f"autopilot clock from {fit.source} ({fit.bins} s of evidence, skew "
+                f"{fit.skew * 100:+.2f} %): pose and odom stamped when measured")
+
+    def _log_feedforward(self) -> None:
+        """Say which acceleration feed-forward is sent, when it changes (drag: by 0.05 1/s)."""
+        current = self.tracker.feedforward()
+        logged: Feedforward | None = self._feedforward_logged
+        if logged is not None and (current.mode, current.derivative_gain) == (
+            logged.mode, logged.derivative_gain
+        ) and abs(current.drag - logged.drag) < 0.05:
+            return
+        self._feedforward_logged = current
+        estimator = self.tracker.drag_estimator
+        self.get_logger().info(
+            f"acceleration feed-forward {current.describe()}"
+            + (f" (drag from {estimator.samples} samples, weight {estimator.weight:.0f} m^2/s)"
+               if current.mode == "compensated" else ""))
 
     def _log_security(self, security: LinkSecurity, link_up: bool) -> None:
         """A warning when messages start being dropped or ignored, or the link cannot verify."""

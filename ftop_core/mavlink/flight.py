@@ -63,6 +63,7 @@ from .autopilot import (
 )
 from .battery import BatteryReading, EnduranceEstimate
 from .connection import CommandResult
+from .feedforward import FEEDFORWARD_MODES
 from .limits import (
     LIMIT_CHECK_MODES,
     LimitViolation,
@@ -128,6 +129,9 @@ class FlightConfig:
         setpoint_lead: each setpoint is the trajectory's state this far ahead, s, to make up
             for the autopilot's response delay (0: none). Tracking errors are always measured
             against the trajectory at the time of the measurement.
+        acceleration_feedforward: ``auto`` (``compensated`` on PX4, ``plain`` otherwise),
+            ``plain`` (the trajectory's acceleration as it is) or ``compensated`` (corrected
+            for the velocity loop's D term and the estimated drag: :mod:`.feedforward`).
         sorties: landing, swap and rejoin at a mission's turnarounds (:mod:`.sortie`).
     """
 
@@ -151,12 +155,17 @@ class FlightConfig:
     airborne_altitude: float = 1.0
     setpoint_lead: float = 0.0
     state_timeout: float = 2.0
+    acceleration_feedforward: str = "auto"
     sorties: SortieConfig = field(default_factory=SortieConfig)
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOT_CHOICES:
             raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOT_CHOICES)}, "
                              f"got {self.autopilot!r}")
+        if self.acceleration_feedforward not in FEEDFORWARD_MODES:
+            raise ValueError(f"acceleration_feedforward must be one of "
+                             f"{', '.join(FEEDFORWARD_MODES)}, got "
+                             f"{self.acceleration_feedforward!r}")
         if self.limits_check not in LIMIT_CHECK_MODES:
             raise ValueError(f"limits_check must be refuse or warn, got {self.limits_check!r}")
         if self.yaw_mode not in YAW_MODES:
@@ -328,6 +337,9 @@ class Step:
     commands: list[CommandLong] = field(default_factory=list)
     read_parameters: tuple[str, ...] = ()
     approach: ApproachRequest | None = None
+    #: The trajectory's state ``feedforward_lead`` s after the setpoint's (tracking and
+    #: joining only; None otherwise): the acceleration feed-forward's look-ahead.
+    feedforward_state: State | None = None
 
 
 @dataclass
@@ -370,6 +382,11 @@ class FlightController:
         self._last_command_id = 0
         self._last_command_result = 255
         self._autopilot: Autopilot | None = None
+        #: Look-ahead of :attr:`Step.feedforward_state`, s (set by the tracker; 0: none).
+        self.feedforward_lead = 0.0
+        #: Extra look-ahead of every tracked setpoint, s (set by the tracker: half the
+        #: setpoint period for an autopilot that holds setpoints, PX4; 0: none).
+        self.hold_lead = 0.0
         self._limits: VehicleLimitValues | None = None
         self._limits_session: int | None = None
         self._schedule = Schedule()
@@ -415,6 +432,11 @@ class FlightController:
     def exit_status(self) -> ExitStatus:
         """Whether the on-exit action finished, and whether the vehicle confirmed it."""
         return self._exit_status
+
+    @property
+    def autopilot(self) -> Autopilot | None:
+        """The flavour being commanded (detected or configured), None before it is known."""
+        return self._autopilot
 
     @property
     def vehicle_limits(self) -> VehicleLimitValues | None:
@@ -873,7 +895,10 @@ class FlightController:
         return self._source_state(t)
 
     def _emit(self, step: Step, now: float, vehicle: VehicleView) -> None:
-        state = self._ahead_state(now + self.config.setpoint_lead)
+        # hold_lead: an autopilot that holds each setpoint until the next one (PX4) flies it
+        # for a whole period, on average half a period after it was sampled
+        lead = self.config.setpoint_lead + self.hold_lead
+        state = self._ahead_state(now + lead)
         if state is None:
             return
         yaw = heading_for(state.velocity, self.config.yaw_mode, previous=self._yaw,
@@ -881,6 +906,8 @@ class FlightController:
         if yaw is not None:
             self._yaw = yaw
         step.setpoint = SetpointEnu(state.position, state.velocity, state.acceleration, yaw)
+        if self.feedforward_lead > 0.0:
+            step.feedforward_state = self._ahead_state(now + lead + self.feedforward_lead)
         self._reference_at_measurement = self._source_state(now - vehicle.position_age)
 
     # --------------------------------------------------------------------------- take-off

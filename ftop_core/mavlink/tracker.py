@@ -9,6 +9,10 @@ not delay the setpoint stream), and returns the step's setpoint to the link, whi
 SET_POSITION_TARGET_LOCAL_NED. Each tick ends with a :class:`TickRecord` for the caller (the
 node publishes pose, setpoint, tracking error and state from it).
 
+The setpoint's acceleration goes through :class:`.feedforward.Feedforward` (``auto``: corrected
+on PX4 for its velocity loop's D term, MPC_XY_VEL_D_ACC read from the vehicle, and the drag
+that :class:`.feedforward.DragEstimator` finds in the autopilot's stamped telemetry).
+
 Thread-safe methods: :meth:`Tracker.submit_trajectory`, :meth:`Tracker.set_stale`,
 :meth:`Tracker.report_error`, :meth:`Tracker.update_config`,
 :meth:`Tracker.request_exit`, :meth:`Tracker.exit_status`, :meth:`Tracker.latest`.
@@ -20,9 +24,11 @@ import collections
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from ..planning.transition import State
 from .connection import DEFAULT_MESSAGE_RATES, MavlinkLink, ParameterResult, Telemetry
+from .feedforward import DragEstimator, Feedforward, TelemetryDrag
 from .flight import (
     ApproachOutcome,
     ApproachRequest,
@@ -39,7 +45,12 @@ from .manoeuvres import plan_approach
 from .schedule import ScheduledTrajectory
 from .setpoint import SetpointEnu, SetpointNed, to_ned
 
-__all__ = ["TickRecord", "Tracker", "vehicle_view"]
+__all__ = ["PX4_DERIVATIVE_GAIN", "TickRecord", "Tracker", "vehicle_view"]
+
+#: PX4's velocity-loop D gain on the measured acceleration (v1.16 default 0.2).
+PX4_DERIVATIVE_GAIN = "MPC_XY_VEL_D_ACC"
+#: PX4's attitude P gains (1/s): the tilt follows its setpoint with time constant 1 / P.
+PX4_ATTITUDE_GAINS = ("MC_ROLL_P", "MC_PITCH_P")
 
 
 def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
@@ -51,7 +62,12 @@ def vehicle_view(telemetry: Telemetry, fresh_age: float) -> VehicleView | None:
     if telemetry.position_ned is not None and telemetry.position_time is not None:
         position = ned_to_enu(telemetry.position_ned)
         velocity = ned_to_enu(telemetry.velocity_ned)
-        age = max(0.0, telemetry.time - telemetry.position_time)
+        # the age since the autopilot measured it (its time_boot_ms through the autopilot
+        # clock), not since it arrived: the reference is sampled where the vehicle was then
+        measured = telemetry.position_measured
+        if measured is None:
+            measured = telemetry.position_time
+        age = max(0.0, telemetry.time - measured)
     yaw = yaw_ned_to_enu(telemetry.attitude[2]) if telemetry.attitude is not None else None
     target = telemetry.target
     return VehicleView(
@@ -180,6 +196,11 @@ class Tracker:
         #: (tick start, bytes written) of the last 2000 setpoints, link clock (benchmarks).
         self.sent_times: collections.deque[tuple[float, float]] = collections.deque(maxlen=2000)
         self._worker = _ApproachWorker()
+        self._drag = TelemetryDrag(DragEstimator())
+        self._derivative_gain: float | None = None  # MPC_XY_VEL_D_ACC once read
+        self._attitude_lead: float | None = None  # 1 / MC_ROLL_P, MC_PITCH_P once read
+        self._gain_session: int | None = None
+        self._feedforward = Feedforward()
         self.link = MavlinkLink(
             url,
             system_id=system_id,
@@ -234,6 +255,15 @@ class Tracker:
         """The on-exit action's progress (thread-safe)."""
         return self._exit_status
 
+    def feedforward(self) -> Feedforward:
+        """The acceleration feed-forward in use (thread-safe snapshot)."""
+        return self._feedforward
+
+    @property
+    def drag_estimator(self) -> DragEstimator:
+        """The drag estimator (read its ``coefficient`` and ``weight``; I/O thread writes)."""
+        return self._drag.estimator
+
     def latest(self) -> TickRecord | None:
         """The last tick's record (thread-safe)."""
         return self._latest
@@ -245,6 +275,7 @@ class Tracker:
         now = self._clock()
         telemetry = self.link.telemetry()
         vehicle = vehicle_view(telemetry, self.config.fresh_age)
+        self._update_feedforward(vehicle)
         if self._exit_request is not None:
             self._controller.request_exit(self._exit_request)
         results = [r for r in self.link.take_command_results() if r.token in self._tokens]
@@ -285,7 +316,56 @@ class Tracker:
             self._on_tick(record)
         if step.setpoint is None:
             return None
-        return to_ned(step.setpoint)
+        return to_ned(self._with_feedforward(step.setpoint, step.feedforward_state))
+
+    def _update_feedforward(self, vehicle: VehicleView | None) -> None:
+        """Feed the drag estimator; resolve the mode; read MPC_XY_VEL_D_ACC once per link."""
+        for sample in self.link.take_samples():
+            if sample.kind == "attitude":
+                self._drag.add_attitude(sample.boot_time, sample.values)
+            else:
+                self._drag.add_velocity(sample.boot_time, sample.values)
+        autopilot = self._controller.autopilot
+        wanted = self.config.acceleration_feedforward
+        compensated = wanted == "compensated" or (
+            wanted == "auto" and autopilot is not None and autopilot.name == "px4")
+        if not compensated:
+            self._feedforward = Feedforward()
+            self._controller.feedforward_lead = 0.0
+            self._controller.hold_lead = 0.0
+            return
+        if autopilot is not None and autopilot.name == "px4" and vehicle is not None and (
+            self._gain_session != vehicle.session
+        ):
+            self._gain_session = vehicle.session
+            self.link.request_parameters(
+                [PX4_DERIVATIVE_GAIN, *PX4_ATTITUDE_GAINS], self._gain_read)
+        px4 = autopilot is not None and autopilot.name == "px4"
+        gain = self._derivative_gain if px4 else 0.0
+        lead = self._attitude_lead if px4 else 0.0
+        self._feedforward = Feedforward("compensated", float(gain or 0.0),
+                                        self._drag.estimator.coefficient, float(lead or 0.0))
+        self._controller.feedforward_lead = self._feedforward.lead
+        # PX4 holds a setpoint until the next one comes (no propagation by its velocity, as
+        # ArduCopter's GUIDED does): sample the trajectory half a period ahead
+        self._controller.hold_lead = 0.5 * self.config.setpoint_period if px4 else 0.0
+
+    def _gain_read(self, result: ParameterResult) -> None:
+        value = result.values.get(PX4_DERIVATIVE_GAIN)
+        if value is not None and 0.0 <= value <= 2.0:
+            self._derivative_gain = float(value)
+        gains = [result.values.get(name) for name in PX4_ATTITUDE_GAINS]
+        if all(g is not None and 1.0 <= g <= 50.0 for g in gains):
+            self._attitude_lead = 1.0 / min(gains)  # the slower axis' time constant
+
+    def _with_feedforward(self, setpoint: SetpointEnu, ahead: State | None) -> SetpointEnu:
+        feedforward = self._feedforward
+        if setpoint.position_only or feedforward.mode != "compensated":
+            return setpoint
+        return replace(setpoint, acceleration=feedforward.apply(
+            setpoint.acceleration, setpoint.velocity,
+            None if ahead is None else ahead.acceleration,
+            None if ahead is None else ahead.velocity))
 
     def _take_swap(self) -> bool:
         swapped, self._swap_reported = self._swap_reported, False
