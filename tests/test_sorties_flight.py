@@ -109,8 +109,14 @@ def fly_mission(module_context, scenario: Path, tracker_url: str, children: dict
         back = ros.wait_state(lambda s: s.phase_name == "tracking" and s.sortie == 2
                               and stamp(s) > stamp(swapped), 90.0,
                               "tracking again after the swap")
+        # 30 s of the second sortie, and on until every POI was observed (a vehicle whose
+        # first sortie was short, as ArduCopter's after its ~40 s start, may not have seen all)
         end = stamp(back) + 30.0
-        wait_for(lambda: time.time() > end, 40.0, what="30 s of the second sortie")
+        wait_for(lambda: time.time() > end and {
+            e.id for a in list(estimates) for e in a.estimates
+            if e.observations_current_loop > 0 or e.last_observed.sec > 0} >= set(
+                first.poi_ids), 100.0, what="30 s of the second sortie, every POI observed")
+        end = time.time()
         states = list(ros.states)
         names = [s.phase_name for s in states]
         changes = [(round(stamp(s), 1), s.phase_name, s.message) for k, s in enumerate(states)
