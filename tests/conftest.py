@@ -17,8 +17,7 @@ settings.register_profile("mutation", derandomize=True, database=None, deadline=
 
 # Lanes of tests/run_lanes.sh (make test runs them concurrently): the real-autopilot flights,
 # the other tests that run nodes or MAVLink peers in real time, and (unmarked) pure computation.
-SITL_MODULES = frozenset({"test_signing_sitl", "test_sorties_flight", "test_system_sitl",
-                          "test_tracker_sitl"})
+SITL_MODULES = frozenset({"test_signing_sitl", "test_system_sitl", "test_tracker_sitl"})
 ROS_MODULES = frozenset({
     "test_autopilot_clock", "test_demo", "test_estimator_node", "test_interfaces_doc",
     "test_launcher", "test_mavlink_battery",
@@ -26,7 +25,7 @@ ROS_MODULES = frozenset({
     "test_mavlink_link_guard", "test_planner_follows_tracker", "test_planner_node",
     "test_planner_node_fuzz", "test_planner_zones", "test_ros_domains", "test_ros_messages",
     "test_sitl_differential", "test_sitl_vehicle", "test_sitl_vehicle_commands",
-    "test_sitl_vehicle_px4", "test_tracker_node",
+    "test_sitl_vehicle_px4", "test_sorties_flight", "test_tracker_node",
 })
 
 

@@ -216,6 +216,7 @@ ARDUCOPTER_BATTERY = {"SIM_BATT_CAP_AH": 2.0, "BATT_CAPACITY": 2000, "BATT_LOW_M
                       "BATT_CRT_VOLT": 9.6, "BATT_FS_CRT_ACT": 1}
 
 
+@pytest.mark.sitl  # the real autopilot: the sitl lane (the sitl_vehicle flights: the ros lane)
 @pytest.mark.skipif(find_arducopter() is None, reason=ARDUCOPTER_HOWTO)
 def test_two_sorties_with_a_swap_on_arducopter_sitl(module_context, tmp_path):
     scenario = yaml.safe_load(SCENARIO.read_text())
