@@ -16,7 +16,8 @@ Interfaces (relative names, so a namespace per vehicle works; QoS per topic):
 
 - subscribes ``pose`` (geometry_msgs/PoseStamped, ENU in ``frame_id``; BEST_EFFORT depth 100,
   matches reliable and best-effort publishers), or ``odom`` (nav_msgs/Odometry) instead when
-  ``use_odom`` is true; ``pois`` (ftop_msgs/PoiArray; RELIABLE, VOLATILE, depth 10);
+  ``use_odom`` is true; or, for a fleet, every topic of ``pose_topics`` (of the same type);
+  ``pois`` (ftop_msgs/PoiArray; RELIABLE, VOLATILE, depth 10);
   ``measurements`` (ftop_msgs/PoiMeasurement; RELIABLE, VOLATILE, depth 100); ``trajectory``
   (ftop_msgs/Trajectory from planner_node; RELIABLE, TRANSIENT_LOCAL, depth 1) for the bound,
   the revisit times and the loop windows.
@@ -39,6 +40,15 @@ in ``<node>: inputs`` (``sampling_rate_hz``, ``sampling_rate_source``); a trajec
 another rate is reported on ``/diagnostics``. A problem file whose rate does not fit the other
 parameters (``measurement_tolerance_s`` below half a sample period; 0.001-1000 Hz) is rejected.
 
+Several vehicles (``pose_topics``, comma-separated topic names, e.g.
+``/uav1/pose,/uav2/pose``; empty: the one topic above). Every topic is one vehicle with its own
+poses, each interpolated and timed out by the rules above on its own; a POI is observed at an
+instant when any vehicle's position at that instant lies in its region. One filter, the same
+outputs (``position`` of an estimate is the first listed vehicle's that has one). An instant
+waits for a pose after it on every topic, else ``pose_timeout_s``: a silent vehicle delays the
+estimates by that much and counts as absent. Empty names, duplicates (also after namespace
+expansion) and invalid topic names are refused: the node exits with status 2 and the reason.
+
 Bad input (non-finite, out-of-order or future poses, wrong frame_id, clock jumps, unknown POI
 ids, measurements without a pose, invalid POI sets or trajectories, ...) is dropped, logged
 once per kind and counted on ``/diagnostics``; the node stays up.
@@ -47,6 +57,7 @@ once per kind and counted on ``/diagnostics``; the node stays up.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -62,8 +73,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidTopicNameException
+from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from std_msgs.msg import Float64, Header
 
 from ftop_core.estimation.estimator import (
@@ -97,7 +111,8 @@ from ftop_ros.estimation_io import (
 )
 from ftop_ros.parameter_sources import DEFAULT_SAMPLING_RATE_HZ, SAMPLING_RATE_RANGE_HZ
 
-__all__ = ["EstimatorNode", "PARAMETERS", "main", "settings_from_parameters"]
+__all__ = ["EstimatorNode", "PARAMETERS", "PoseTopicsError", "main", "pose_topics_from_parameter",
+           "settings_from_parameters"]
 
 NODE_NAME = "estimator_node"
 
@@ -117,6 +132,9 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "initial_mean": (0.0, "Initial mean of every POI.", float_range(-1e12, 1e12), False),
     "use_odom": (False, "Read positions from `odom` (nav_msgs/Odometry) instead of `pose` "
                  "(geometry_msgs/PoseStamped).", None, True),
+    "pose_topics": ("", "Comma-separated pose topics, one per vehicle (a fleet): a POI is "
+                    "observed when any vehicle is in its region. Empty: the one topic `pose` "
+                    "(or `odom` with use_odom).", None, True),
     "measurement_wait_s": (0.1, "An instant is processed no earlier than this after it, s, so "
                            "that its measurements can arrive (0 without measurements).",
                            float_range(0.0, 60.0), False),
@@ -145,6 +163,40 @@ PARAMETERS: dict[str, tuple[Any, str, Any, bool]] = {
     "diagnostics_period_s": (1.0, "Period of /diagnostics, s (node clock).",
                              float_range(0.01, 3600.0), False),
 }
+
+
+class PoseTopicsError(ValueError):
+    """``pose_topics`` is not a valid list of topic names (the message says why)."""
+
+
+def pose_topics_from_parameter(value: str, node_name: str = NODE_NAME, namespace: str = "/",
+                               use_odom: bool = False) -> tuple[str, ...]:
+    """The pose topics of the ``pose_topics`` parameter, one per vehicle, in the given order.
+
+    ``value``: comma-separated names (spaces around a name are ignored); empty or blank: the
+    single relative topic ``pose`` (``odom`` with ``use_odom``), today's behaviour. Raises
+    :class:`PoseTopicsError` for an empty name (``a,,b``, a trailing comma), an invalid ROS
+    topic name, or a name given twice (also two spellings of one topic after expansion in
+    ``namespace``, e.g. ``pose`` and ``/ns/pose``).
+    """
+    if not value.strip():
+        return ("odom" if use_odom else "pose",)
+    names = [name.strip() for name in value.split(",")]
+    if any(not name for name in names):
+        raise PoseTopicsError(f"pose_topics: empty topic name in {value!r}")
+    seen: dict[str, str] = {}
+    for name in names:
+        try:
+            full = expand_topic_name(name, node_name, namespace)
+            validate_full_topic_name(full)
+        except (InvalidTopicNameException, ValueError) as error:
+            raise PoseTopicsError(f"pose_topics: '{name}' is not a valid topic name: "
+                                  f"{error}") from error
+        if full in seen:
+            same = "" if seen[full] == name else f" (as '{seen[full]}')"
+            raise PoseTopicsError(f"pose_topics: topic '{name}' is listed twice{same}")
+        seen[full] = name
+    return tuple(names)
 
 
 def settings_from_parameters(
@@ -193,6 +245,10 @@ class EstimatorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         rejected = declare_parameters(self, PARAMETERS)
+        use_odom = bool(self.get_parameter("use_odom").value)
+        self._pose_topics = pose_topics_from_parameter(
+            str(self.get_parameter("pose_topics").value), self.get_name(),
+            self.get_namespace(), use_odom)
         self._issues = IssueLog(self.get_logger().warning, INPUT_ISSUE_KINDS)
         self._rate = SamplingRateChoice(self, PARAMETERS, rejected, self._issues)
         settings, file_problem = self._rate.start(
@@ -200,7 +256,7 @@ class EstimatorNode(Node):
             settings_from_parameters)
         self._settings = settings
         self._frame_id = str(self.get_parameter("frame_id").value)
-        self._core = PoiEstimator(settings)
+        self._core = PoiEstimator(settings, vehicles=len(self._pose_topics))
         self._plan_rate: tuple[int, float] | None = None  # (id, rate) of the last trajectory
         self._published_instants = 0
         self._poses = 0
@@ -213,10 +269,14 @@ class EstimatorNode(Node):
         self._max_variance_pub = self.create_publisher(Float64, "max_variance", DATA_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                       DATA_QOS)
-        if self.get_parameter("use_odom").value:
-            self.create_subscription(Odometry, "odom", self._on_pose, POSE_QOS)
-        else:
-            self.create_subscription(PoseStamped, "pose", self._on_pose, POSE_QOS)
+        pose_type = Odometry if use_odom else PoseStamped
+        for vehicle, topic in enumerate(self._pose_topics):
+            self.create_subscription(
+                pose_type, topic,
+                lambda message, vehicle=vehicle: self._on_pose(message, vehicle), POSE_QOS)
+        if len(self._pose_topics) > 1:
+            self.get_logger().info(f"{len(self._pose_topics)} vehicles: poses from "
+                                   + ", ".join(self._pose_topics))
         self.create_subscription(PoiArray, "pois", self._on_pois, POI_QOS)
         self.create_subscription(PoiMeasurement, "measurements", self._on_measurement, DATA_QOS)
         self.create_subscription(TrajectoryMsg, "trajectory", self._on_trajectory, LATCHED_QOS)
@@ -293,13 +353,13 @@ class EstimatorNode(Node):
             return
         self._set_pois(problem, "`pois`")
 
-    def _on_pose(self, message: PoseStamped | Odometry) -> None:
+    def _on_pose(self, message: PoseStamped | Odometry, vehicle: int = 0) -> None:
         stamp_ns, frame, position = position_of(message)
         if frame != self._frame_id:
             self._issues.report(Issue("pose_wrong_frame",
                                       f"pose in frame '{frame}', expected '{self._frame_id}'"))
             return
-        issue = self._core.add_pose(stamp_ns, position, self._now())
+        issue = self._core.add_pose(stamp_ns, position, self._now(), vehicle)
         self._issues.report(issue)
         if issue is None:
             self._poses += 1
@@ -375,6 +435,7 @@ class EstimatorNode(Node):
              "inputs ok") + f"; sampling rate {self._rate.current}", hardware,
             {**counts, "poses_accepted": self._poses, "instants_processed":
              self._published_instants, "measurements_used": self._measurements_used,
+             "vehicles": len(self._pose_topics),
              **self._rate.diagnostics()},
         )
         check = self._last_check
@@ -430,8 +491,15 @@ def _level(items: Sequence[object]) -> bytes:
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``ros2 run ftop_ros estimator_node``: init, spin, clean shutdown."""
-    spin_node(EstimatorNode, args)
+    """Entry point of ``ros2 run ftop_ros estimator_node``: init, spin, clean shutdown.
+
+    An invalid ``pose_topics`` ends the process with status 2 and the reason on stderr.
+    """
+    try:
+        spin_node(EstimatorNode, args)
+    except PoseTopicsError as error:
+        print(f"{NODE_NAME}: invalid parameter {error}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

@@ -880,3 +880,102 @@ def test_odom_input_parameters_and_a_clean_exit(world, tmp_path):
         assert child.wait(timeout=15.0) == 0, child.describe()
     finally:
         child.stop()
+
+
+def test_a_fleet_two_pose_topics_one_filter_a_poi_observed_by_either_vehicle(world, tmp_path):
+    """Issue 19: poses from two vehicles' topics; each covers its own POI, one filter for all."""
+    from builtin_interfaces.msg import Time
+
+    problem = three_pois()
+    path = tmp_path / "three.yaml"
+    save_problem(problem, path)
+    topics = ("/uav1/pose", "/uav2/pose")
+    publishers = [world.node.create_publisher(world.PoseStamped, topic, 1000)
+                  for topic in topics]
+    hover = ((1.0, 0.0, 20.0), (61.0, 1.0, 20.0))  # vehicle 1 over a, vehicle 2 over b
+    child = start_node("estimator_node", f"problem_file:={path}",
+                       f"pose_topics:={','.join(topics)}", "measurement_wait_s:=0.0",
+                       "pose_timeout_s:=30.0", "future_tolerance_s:=30.0",
+                       "clock_jump_threshold_s:=60.0")
+
+    def pose(publisher, t_ns, position):
+        message = world.PoseStamped()
+        message.header.stamp = Time(sec=t_ns // S, nanosec=t_ns % S)
+        message.header.frame_id = "map"
+        message.pose.position.x, message.pose.position.y, message.pose.position.z = position
+        message.pose.orientation.w = 1.0
+        publisher.publish(message)
+
+    try:
+        for publisher in publishers:
+            world.wait(lambda p=publisher: p.get_subscription_count() > 0,
+                       f"the subscription of {publisher.topic_name}", DISCOVERY_TIMEOUT)
+        world.handshake("estimator_node", subscribers=0)
+        rate, step, chunk_end = 1.0, S // 10, T0
+        answered = world.estimated_until(rate)
+        t = T0
+        while chunk_end < T0 + 30 * S:
+            chunk_end += 5 * S
+            world.clock(chunk_end)
+            while t <= chunk_end:
+                for publisher, position in zip(publishers, hover, strict=True):
+                    pose(publisher, t, position)
+                t += step
+            world.wait(lambda end=chunk_end: answered(end),
+                       f"estimates for the chunk ending at {chunk_end / S:.0f} s")
+        assert child.alive(), child.describe()
+        estimates = [m for m in world.estimates if _stamp(m.header.stamp) <= T0 + 30 * S]
+        assert [m.sample_index for m in estimates] == list(range(1000, 1031))
+        # the independent filter: observed when either vehicle is in the region
+        by_id = {p.id: p for p in problem.pois}
+        variance = {i: 100.0 * p.process_noise for i, p in by_id.items()}
+        for message in estimates:
+            assert message.position_valid
+            assert (message.position.x, message.position.y) == hover[0][:2]  # the first topic's
+            for estimate in message.estimates:
+                poi = by_id[estimate.id]
+                prior = variance[estimate.id] + poi.process_noise / rate
+                inside = any(math.hypot(x - poi.position[0], y - poi.position[1]) <= poi.radius
+                             for x, y, _ in hover)
+                posterior = 1.0 / (1.0 / prior + 1.0 / poi.measurement_noise) if inside else prior
+                assert estimate.prior_variance == pytest.approx(prior, rel=1e-9)
+                assert estimate.variance == pytest.approx(posterior, rel=1e-9)
+                variance[estimate.id] = posterior
+        last = {e.id: e for e in estimates[-1].estimates}
+        # a (vehicle 1 only) and b (vehicle 2 only) dropped from 100 w to near their fixed
+        # points; c, seen by neither, grew by w per second
+        for poi_id in ("a", "b"):
+            poi = by_id[poi_id]
+            q = poi.process_noise / rate
+            fixed_point = (q + math.sqrt(q * q + 4 * q * poi.measurement_noise)) / 2
+            assert last[poi_id].prior_variance < 0.2 * 100 * poi.process_noise
+            assert last[poi_id].prior_variance == pytest.approx(fixed_point, rel=0.05)
+            assert last[poi_id].observations_current_loop == len(estimates)
+        c = by_id["c"]
+        assert last["c"].variance == pytest.approx(100 * c.process_noise + 31 * c.process_noise,
+                                                   rel=1e-9)
+        assert last["c"].observations_current_loop == 0
+        inputs = [s for _, s in world.diagnostics_from("estimator_node")
+                  if s.name.endswith(": inputs")]
+        values = {kv.key: kv.value for kv in inputs[-1].values}
+        assert values["vehicles"] == "2"
+        assert int(values["pose_wrong_frame"]) == 0
+        assert logged(child, "2 vehicles: poses from /uav1/pose, /uav2/pose") == 1
+    finally:
+        child.stop()
+        for publisher in publishers:
+            world.node.destroy_publisher(publisher)
+
+
+def test_invalid_pose_topics_end_the_node_with_the_reason():
+    for value, reason in (("/uav1/pose,,/uav2/pose", "empty topic name"),
+                          ("/uav1/pose,/uav1/pose", "listed twice"),
+                          ("/uav1/pose,2uav/pose", "not a valid topic name")):
+        child = start_node("estimator_node", f"pose_topics:={value}")
+        try:
+            assert child.wait(timeout=30.0) == 2, child.describe()
+            assert logged(child, "estimator_node: invalid parameter pose_topics: ") == 1, \
+                child.describe()
+            assert logged(child, reason) == 1, child.describe()
+        finally:
+            child.stop()

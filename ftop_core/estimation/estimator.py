@@ -7,7 +7,8 @@ together
   (:class:`ftop_core.estimation.sampling.InstantSampler`: grid, interpolation, lagging poses,
   clock jumps),
 - which POIs are observed at an instant: x-y distance to the position <= radius, as the planner
-  counts it (:func:`ftop_core.evaluation.monitoring.observed_mask`),
+  counts it; with several vehicles (one pose track each), a POI inside the region of any
+  vehicle's position is observed (:func:`ftop_core.evaluation.monitoring.observed_by_any`),
 - the filter (:func:`ftop_core.estimation.kalman.kalman_step`): the variance of an observed POI
   is updated in any case, its mean when a measurement for that POI and instant arrived,
 - the plan's promises (:mod:`ftop_core.estimation.plan_checks`): bound, revisit time, loop
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..evaluation.monitoring import observed_mask
+from ..evaluation.monitoring import observed_by_any
 from .kalman import KalmanState, kalman_step
 from .plan_checks import PlannedMonitoring
 from .sampling import NS_PER_S, Instant, InstantSampler, Issue, SamplerSettings
@@ -186,9 +187,10 @@ class InstantEstimate:
 class PoiEstimator:
     """Per-POI Kalman filter over sample instants (see the module docstring)."""
 
-    def __init__(self, settings: EstimatorSettings, pois: Sequence[PoiModel] = ()) -> None:
+    def __init__(self, settings: EstimatorSettings, pois: Sequence[PoiModel] = (),
+                 vehicles: int = 1) -> None:
         self.settings = settings
-        self.sampler = InstantSampler(settings.sampler)
+        self.sampler = InstantSampler(settings.sampler, vehicles)
         self.ids: tuple[str, ...] = ()
         self._index: dict[str, int] = {}
         self._centres = np.zeros((0, 2))
@@ -262,8 +264,8 @@ class PoiEstimator:
         if settings.sampler.sampling_rate == old.settings.sampling_rate:
             old.settings = settings.sampler
             return
-        sampler = InstantSampler(settings.sampler)
-        sampler.track = old.track
+        sampler = InstantSampler(settings.sampler, len(old.tracks))
+        sampler.tracks = old.tracks
         sampler.restore_clock(old)
         if old.next_index is not None:
             last_ns = old.grid.instant_ns(old.next_index - 1)
@@ -286,9 +288,14 @@ class PoiEstimator:
         """The plan of the latest processed instant (None before any)."""
         return self._plans[0] if self._plans and self._plans[0].start_ns <= self._now_ns else None
 
-    def add_pose(self, stamp_ns: int, position: Sequence[float], now_ns: int) -> Issue | None:
-        """A vehicle position (ENU, m) stamped ``stamp_ns``; an Issue if rejected."""
-        return self.sampler.add_pose(int(stamp_ns), np.asarray(position, dtype=float), now_ns)
+    def add_pose(self, stamp_ns: int, position: Sequence[float], now_ns: int,
+                 vehicle: int = 0) -> Issue | None:
+        """A position (ENU, m) of ``vehicle`` (0 ... vehicles - 1) stamped ``stamp_ns``.
+
+        Returns an Issue if it is rejected.
+        """
+        return self.sampler.add_pose(int(stamp_ns), np.asarray(position, dtype=float), now_ns,
+                                     vehicle)
 
     def add_measurement(
         self, poi_id: str, stamp_ns: int, value: float, now_ns: int
@@ -390,14 +397,15 @@ class PoiEstimator:
                                     f"{len(pending)} measurement(s) for instant "
                                     f"{instant.index}, which has no position"))
         else:
-            observed = observed_mask(instant.position, self._centres, self._radii)
+            observed = observed_by_any(instant.positions or (instant.position,),
+                                       self._centres, self._radii)
             for i, z in pending.items():
                 if observed[i]:
                     measured[i], values[i] = True, z
                 else:
                     issues.append(Issue("measurement_outside_region",
                                         f"measurement of '{self.ids[i]}' for instant "
-                                        f"{instant.index}, when the vehicle is outside its region"))
+                                        f"{instant.index}, when no vehicle is inside its region"))
         samples: float = instant.skipped
         if self._carry_samples is not None:
             samples = self._carry_samples + instant.skipped - 1

@@ -15,6 +15,12 @@ linearly interpolated between the last pose stamped at or before t_k and the fir
 after it (a pose exactly at t_k is used as is). The two must be at most ``max_pose_gap`` apart;
 otherwise there is no position for that instant.
 
+**Several vehicles.** A sampler can keep one pose track per vehicle (``vehicles``); each track
+follows the rules above on its own (interpolation, ``max_pose_gap``), and the instant carries
+one position per vehicle (None where that vehicle's track does not cover it). An instant waits
+for a pose at or after it on every track, or for the timeout: a silent vehicle delays the
+instants by ``pose_timeout`` and then counts as absent, it never stops the others.
+
 **When an instant is processed (a lagging pose stream).** Instant t_k is processed, once and
 never again, at the first :meth:`InstantSampler.ready` call with clock time ``now`` such that
 
@@ -179,16 +185,20 @@ class Instant:
     Attributes:
         index: k; the instant is :meth:`SampleGrid.instant_ns` (k) on the clock.
         stamp_ns: t_k, ns.
-        position: (3,) interpolated ENU position, m; None when no pose covered the instant.
+        position: (3,) interpolated ENU position, m; None when no pose covered the instant
+            (with several vehicles: the first vehicle's position that exists).
         skipped: sample intervals since the previous processed instant (1 normally; more for
             a stretch of instants without poses after a forward clock jump, given as one
             instant whose index is the last of the stretch).
+        positions: every vehicle's position in the sampler's track order (None: that vehicle's
+            poses do not cover the instant); empty for an Instant built by hand.
     """
 
     index: int
     stamp_ns: int
     position: np.ndarray | None
     skipped: int = 1
+    positions: tuple[np.ndarray | None, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -219,19 +229,31 @@ class InstantSampler:
     time before the first /clock message): nothing is sampled until it is positive.
     """
 
-    def __init__(self, settings: SamplerSettings) -> None:
+    def __init__(self, settings: SamplerSettings, vehicles: int = 1) -> None:
+        if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 1:
+            raise ValueError(f"vehicles must be an integer >= 1, got {vehicles!r}")
         self.settings = settings
         self.grid = SampleGrid(settings.sampling_rate)
-        self.track = PoseTrack()
+        self.tracks: list[PoseTrack] = [PoseTrack() for _ in range(vehicles)]
         self.next_index: int | None = None  # first instant not processed yet
         self._last_now: int | None = None
+
+    @property
+    def track(self) -> PoseTrack:
+        """The first vehicle's pose track (the only one with a single vehicle)."""
+        return self.tracks[0]
+
+    @track.setter
+    def track(self, track: PoseTrack) -> None:
+        self.tracks[0] = track
 
     def restore_clock(self, other: InstantSampler) -> None:
         """Continue the clock-jump detection of ``other`` (a sampler this one replaces)."""
         self._last_now = other._last_now
 
-    def add_pose(self, stamp_ns: int, position: np.ndarray, now_ns: int) -> Issue | None:
-        """Store a pose (ENU, m) stamped ``stamp_ns``; an Issue if it is rejected."""
+    def add_pose(self, stamp_ns: int, position: np.ndarray, now_ns: int,
+                 vehicle: int = 0) -> Issue | None:
+        """Store a pose (ENU, m) of ``vehicle`` stamped ``stamp_ns``; an Issue if rejected."""
         if now_ns <= 0:
             return Issue("clock_not_started", "pose received before the clock started")
         if stamp_ns > now_ns + self.settings.future_tolerance_ns:
@@ -239,7 +261,7 @@ class InstantSampler:
                 "pose_from_future",
                 f"pose stamped {(stamp_ns - now_ns) / NS_PER_S:.3f} s ahead of the clock",
             )
-        return self.track.add(stamp_ns, position)
+        return self.tracks[vehicle].add(stamp_ns, position)
 
     def check_clock(self, now_ns: int) -> list[Issue]:
         """Detect clock jumps at ``now_ns``; a backward jump restarts the grid (see module)."""
@@ -253,7 +275,8 @@ class InstantSampler:
                 f"clock went back by {(last - now_ns) / NS_PER_S:.3f} s; sampling restarts "
                 "at the next instant, poses received so far are dropped",
             ))
-            self.track.clear()
+            for track in self.tracks:
+                track.clear()
             self.next_index = None
         elif last is not None and now_ns - last > self.settings.jump_threshold_ns:
             issues.append(Issue(
@@ -283,25 +306,32 @@ class InstantSampler:
             t_k = grid.instant_ns(k)
             if now_ns < t_k + settings.wait_ns:
                 break
-            covered = self.track.has_pose_at_or_after(t_k)
-            if not covered and (not timeouts or now_ns < t_k + settings.pose_timeout_ns):
+            covered_each = [track.has_pose_at_or_after(t_k) for track in self.tracks]
+            if not all(covered_each) and (not timeouts or now_ns < t_k + settings.pose_timeout_ns):
                 break
             # a long stretch no pose can cover (a forward jump): one instant for all of it
             last_due = grid.last_index_at_or_before(
                 now_ns - max(settings.wait_ns, settings.pose_timeout_ns)
             )
             if (
-                not covered and last_due - k > MAX_SEPARATE_EMPTY_INSTANTS
-                and not self.track.has_pose_in(t_k - settings.max_pose_gap_ns,
-                                               grid.instant_ns(last_due))
+                not any(covered_each) and last_due - k > MAX_SEPARATE_EMPTY_INSTANTS
+                and not any(track.has_pose_in(t_k - settings.max_pose_gap_ns,
+                                              grid.instant_ns(last_due))
+                            for track in self.tracks)
             ):
                 instants.append(Instant(last_due, grid.instant_ns(last_due), None,
-                                        skipped=last_due - k + 1))
+                                        skipped=last_due - k + 1,
+                                        positions=(None,) * len(self.tracks)))
                 self.next_index = last_due + 1
                 continue
-            position = self.track.position_at(t_k, settings.max_pose_gap_ns) if covered else None
-            instants.append(Instant(k, t_k, position))
+            positions = tuple(
+                track.position_at(t_k, settings.max_pose_gap_ns) if covered else None
+                for track, covered in zip(self.tracks, covered_each, strict=True)
+            )
+            position = next((p for p in positions if p is not None), None)
+            instants.append(Instant(k, t_k, position, positions=positions))
             self.next_index = k + 1
         if instants:
-            self.track.forget_before(grid.instant_ns(self.next_index))
+            for track in self.tracks:
+                track.forget_before(grid.instant_ns(self.next_index))
         return instants, issues

@@ -23,7 +23,7 @@ boundary. Only complete windows inside the flight count.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +33,7 @@ from ..estimation.kalman import predict_variance, update_variance
 __all__ = [
     "FilterHistory",
     "observed_mask",
+    "observed_by_any",
     "run_filter",
     "loop_offset",
     "loop_windows",
@@ -65,6 +66,22 @@ def observed_mask(positions: np.ndarray, centres_xy: np.ndarray, radii: np.ndarr
     distance_sq = np.sum(delta * delta, axis=-1)
     with np.errstate(invalid="ignore"):
         return distance_sq <= np.asarray(radii, dtype=float) ** 2
+
+
+def observed_by_any(
+    positions: Sequence[np.ndarray | None], centres_xy: np.ndarray, radii: np.ndarray
+) -> np.ndarray:
+    """Which POI some vehicle observes at one instant: (N,) booleans.
+
+    ``positions``: one (2 or 3,) position per vehicle (m, ENU), None for a vehicle without a
+    position at the instant. A POI is observed when at least one vehicle is inside its region
+    (:func:`observed_mask` per vehicle, combined with a logical or); no position, nothing.
+    """
+    count = np.asarray(radii).shape[0]
+    present = [np.asarray(p, dtype=float) for p in positions if p is not None]
+    if not present:
+        return np.zeros(count, dtype=bool)
+    return np.any(observed_mask(np.stack(present), centres_xy, radii), axis=0)
 
 
 def run_filter(
