@@ -8,7 +8,12 @@ import sys
 import time
 from pathlib import Path
 
-from ros_helpers import PythonChild, child_env, wait_for
+from ros_helpers import (
+    PythonChild,
+    child_env,
+    rclpy_context,  # noqa: F401 - the planner tests take it from here
+    wait_for,
+)
 
 DISCOVERY_TIMEOUT = 20.0  # s; discovery of a late joiner takes up to ~3 s (more on 2 slow cores)
 PLAN_TIMEOUT = 90.0  # s; planning 80 POIs takes 1-3 s, much slower on a loaded machine
@@ -191,19 +196,6 @@ class Client:
 
 def request_number(response) -> int:
     return int(response.message.split("request ")[1].rstrip(")"))
-
-
-def rclpy_context():
-    """Generator for a module fixture: an initialised rclpy Context, shut down afterwards."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield context
-    finally:
-        context.try_shutdown()
 
 
 def poi_array(problem, stamp_ns: int = 0):

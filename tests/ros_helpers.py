@@ -307,6 +307,19 @@ class PythonChild:
         self.stop()
 
 
+def rclpy_context():
+    """Generator for a module fixture: an initialised rclpy Context, shut down afterwards."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
 def message_to_dict(message: Any) -> Any:
     """Plain Python (JSON-able) view of a rosidl message, recursively.
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_helpers import PythonChild, child_env, wait_for
+from ros_helpers import PythonChild, child_env, rclpy_context, wait_for
 
 from ftop_core.evaluation.consistency import nees_check, nis_check
 from ftop_core.evaluation.scenario import paper_scenario
@@ -225,13 +225,7 @@ def _stamp(stamp) -> int:
 
 @pytest.fixture(scope="module")
 def module_context():
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
+    yield from rclpy_context()
 
 
 @pytest.fixture

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from ros_helpers import PythonChild, child_env, wait_for
+from ros_helpers import PythonChild, child_env, rclpy_context, wait_for
 from test_tracker_sitl import RosSide, executable, stamp
 from vehicles import ARDUCOPTER_HOWTO, Observer, arducopter_sitl, find_arducopter
 
@@ -59,13 +59,7 @@ def start(command: list[str]) -> PythonChild:
 
 @pytest.fixture(scope="module")
 def module_context():
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
+    yield from rclpy_context()
 
 
 def fly_mission(module_context, scenario: Path, tracker_url: str, children: dict,

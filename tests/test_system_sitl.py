@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 import pytest
-from ros_helpers import PythonChild, child_env, wait_for
+from ros_helpers import PythonChild, child_env, rclpy_context, wait_for
 from test_tracker_sitl import RosSide, backend_params, enu, executable, stamp
 from vehicles import BACKENDS, Observer
 
@@ -42,13 +42,7 @@ def start(command: list[str]) -> PythonChild:
 
 @pytest.fixture(scope="module")
 def module_context():
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
+    yield from rclpy_context()
 
 
 @pytest.mark.parametrize("backend", [p for p in backend_params() if p.id != "sitl_vehicle"])

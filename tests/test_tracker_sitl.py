@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_helpers import PythonChild, child_env, wait_for
+from ros_helpers import PythonChild, child_env, rclpy_context, wait_for
 from vehicles import BACKENDS, Observer
 
 from ftop_core.planning.problem import problem_from_dict, save_problem
@@ -324,13 +324,7 @@ class Flight:
 
 @pytest.fixture(scope="module")
 def module_context():
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
+    yield from rclpy_context()
 
 
 @pytest.fixture(scope="module", params=backend_params())
