@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 from hypothesis import Phase, settings
-from ros_helpers import ensure_ament_prefix_path, isolate_ros_environment
+from ros_helpers import ensure_ament_prefix_path, isolate_ros_environment, rclpy_context
 
 # benchmarks/mutation.py (--hypothesis-profile=mutation): the same examples for every mutant,
 # and a failing example is not shrunk (a killed mutant needs no minimal example, and shrinking
@@ -58,12 +58,4 @@ def ros_context() -> Iterator[Any]:
     Pass it on as `context=` to rclpy.create_node / executors. rclpy is imported here, so that
     collecting tests that need no ROS does not load it.
     """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield context
-    finally:
-        context.try_shutdown()
+    yield from rclpy_context()
